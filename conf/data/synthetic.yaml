@@ -1,0 +1,9 @@
+# The generated corpus in the real dataset's layout (the default, runs on a CPU in CI).
+source: synthetic
+raw_dir: data/raw/synthetic
+info_csv: ${.raw_dir}/info.csv
+# The released split zip (Zeggs_data.zip + .z01 + .z02); unused for the synthetic corpus.
+zip: null
+fps: 60
+# Style whose takes the `no_oration` model never sees (the paper's Oration).
+unseen_style: Speech

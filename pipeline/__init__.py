@@ -1,0 +1,1 @@
+"""ZeroEGGS reproduction: data, model, training, generation and evaluation pipeline."""

@@ -1,0 +1,40 @@
+"""Configuration: DVC stages read the composed params.yaml; stand-alone tools compose conf/ with Hydra."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from pipeline.errors import UserError
+
+ROOT = Path(__file__).resolve().parent.parent
+CONF_DIR = ROOT / "conf"
+PARAMS = ROOT / "params.yaml"
+
+
+def compose(overrides: Sequence[str] = ()) -> DictConfig:
+    """Compose conf/config.yaml with Hydra overrides (`model=zeggs`, `train.iters=10`)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            return hydra_compose(config_name="config", overrides=list(overrides))
+    except HydraException as err:
+        raise UserError(f"bad override: {err}".splitlines()[0]) from None
+
+
+def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = None) -> DictConfig:
+    """Load params.yaml (what `dvc repro` tracks) and apply dotted `key=value` overrides."""
+    path = Path(params_file) if params_file else (Path.cwd() / "params.yaml")
+    if not path.exists():
+        path = PARAMS
+    cfg = OmegaConf.load(path)
+    bad = [o for o in overrides if "=" not in o]
+    if bad:
+        raise UserError(f"overrides must look like key=value, got {bad[0]!r}")
+    if overrides:
+        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+    return cfg  # type: ignore[return-value]

@@ -1,0 +1,1 @@
+"""Ground floor: skeletons, BVH, rotations, kinematics, mirroring and pose features (imports nothing above it)."""

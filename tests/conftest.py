@@ -1,0 +1,34 @@
+"""Shared test fixtures: where the read-only reference material lives, skipping cleanly when it is absent."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = Path(os.environ.get("ZEGGS_SHARED", ROOT.parent / "shared"))
+
+
+def _need(path: Path) -> Path:
+    if not path.exists():
+        pytest.skip(f"reference material not available: {path}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    """../shared (the paper, the authors' metadata, real test files)."""
+    return _need(SHARED)
+
+
+@pytest.fixture(scope="session")
+def official_dir() -> Path:
+    """../shared/zeggs-official: the authors' released metadata (read only, never copied)."""
+    return _need(SHARED / "zeggs-official")
+
+
+@pytest.fixture(scope="session")
+def realdata_dir() -> Path:
+    """../shared/realdata: real third-party BVH and speech files."""
+    return _need(SHARED / "realdata")
