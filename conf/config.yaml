@@ -15,7 +15,6 @@ defaults:
 
 seed: 1234
 paths:
-  raw: ${data.raw_dir}
   processed: data/processed
   models: models
   outputs: outputs

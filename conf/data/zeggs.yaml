@@ -5,3 +5,5 @@ info_csv: data/raw/zeggs/info.csv
 zip: null
 fps: 60
 unseen_style: Speech
+# The dataset's 19 style labels, in a fixed (sorted) order; `Speech` is the paper's Oration.
+styles: [Agreement, Angry, Disagreement, Distracted, Flirty, Happy, Laughing, Neutral, Old, Pensive, Relaxed, Sad, Sarcastic, Scared, Sneaky, Speech, Still, Threatening, Tired]

@@ -1,0 +1,1 @@
+# owned by its stage's module; filled in as that module lands
