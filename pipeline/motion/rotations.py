@@ -1,0 +1,175 @@
+"""Rotations in numpy: w-first unit quaternions, Euler angles, 2-axis (6D) matrices and scaled angle-axis.
+
+Euler conversions go through `scipy.spatial.transform.Rotation` (well tested, every axis order); the small
+quaternion algebra is written out here because it runs on (frames, joints, 4) arrays in hot paths, where
+building scipy objects per call would cost more than the arithmetic.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+_EPS = 1e-8
+
+
+def quat_normalize(q: np.ndarray) -> np.ndarray:
+    """Scale quaternions to unit length."""
+    return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), _EPS)
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b (apply b, then a)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_inv(q: np.ndarray) -> np.ndarray:
+    """Inverse of a unit quaternion (its conjugate)."""
+    return q * np.array([1.0, -1.0, -1.0, -1.0], dtype=q.dtype)
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def quat_unroll(q: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Flip signs along `axis` (time) so that consecutive quaternions have a non-negative dot product."""
+    q = np.moveaxis(np.array(q, copy=True), axis, 0)
+    if q.shape[0] > 1:
+        dots = np.sum(q[1:] * q[:-1], axis=-1)
+        signs = np.cumprod(np.where(dots < 0.0, -1.0, 1.0), axis=0)
+        q[1:] *= signs[..., None]
+    return np.moveaxis(q, 0, axis)
+
+
+def quat_from_euler(angles_deg: np.ndarray, order: str) -> np.ndarray:
+    """Quaternions from intrinsic Euler angles in degrees, listed in `order` (e.g. "ZYX": R = Rz Ry Rx)."""
+    angles_deg = np.asarray(angles_deg, dtype=np.float64)
+    flat = angles_deg.reshape(-1, 3)
+    q = Rotation.from_euler(order.upper(), flat, degrees=True).as_quat(scalar_first=True)
+    return q.reshape(angles_deg.shape[:-1] + (4,))
+
+
+def quat_to_euler(q: np.ndarray, order: str) -> np.ndarray:
+    """Intrinsic Euler angles in degrees, listed in `order`, from quaternions."""
+    q = np.asarray(q, dtype=np.float64)
+    flat = q.reshape(-1, 4)
+    e = Rotation.from_quat(flat, scalar_first=True).as_euler(order.upper(), degrees=True)
+    return e.reshape(q.shape[:-1] + (3,))
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) from unit quaternions."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    m = np.stack(
+        [
+            1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
+        ],
+        axis=-1,
+    )
+    return m.reshape(q.shape[:-1] + (3, 3))
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w >= 0) from rotation matrices (..., 3, 3)."""
+    m = np.asarray(m, dtype=np.float64)
+    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat(scalar_first=True)
+    q = q * np.where(q[:, :1] < 0.0, -1.0, 1.0)
+    return q.reshape(m.shape[:-2] + (4,))
+
+
+def quat_to_xy(q: np.ndarray) -> np.ndarray:
+    """2-axis representation (..., 6): the rotation matrix's first two columns, x axis then y axis."""
+    m = quat_to_matrix(q)
+    return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
+
+
+def xy_to_matrix(xy: np.ndarray) -> np.ndarray:
+    """Rotation matrices from the 2-axis representation: normalise x, z = x cross y, y = z cross x."""
+    x = xy[..., :3] / np.maximum(np.linalg.norm(xy[..., :3], axis=-1, keepdims=True), _EPS)
+    z = np.cross(x, xy[..., 3:6])
+    z = z / np.maximum(np.linalg.norm(z, axis=-1, keepdims=True), _EPS)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=-1)
+
+
+def xy_to_quat(xy: np.ndarray) -> np.ndarray:
+    """Unit quaternions from the 2-axis representation."""
+    return matrix_to_quat(xy_to_matrix(xy))
+
+
+def quat_from_angle_axis(v: np.ndarray) -> np.ndarray:
+    """Quaternions from scaled angle-axis vectors (axis times angle in radians)."""
+    angle = np.linalg.norm(v, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    # sin(a/2)/a written via sinc so that a -> 0 is exact and smooth.
+    scale = 0.5 * np.sinc(half / np.pi)
+    return np.concatenate([np.cos(half), v * scale], axis=-1)
+
+
+def quat_to_angle_axis(q: np.ndarray) -> np.ndarray:
+    """Scaled angle-axis vectors (shortest rotation, angle in [0, pi]) from unit quaternions."""
+    q = q * np.where(q[..., :1] < 0.0, -1.0, 1.0)
+    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, q[..., :1])
+    small = s < 1e-7
+    scale = np.where(small, 2.0 / np.maximum(q[..., :1], _EPS), angle / np.where(small, 1.0, s))
+    return q[..., 1:] * scale
+
+
+def quat_slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    """Spherical linear interpolation from a (t=0) to b (t=1) along the shorter arc."""
+    t = np.asarray(t, dtype=np.float64)
+    if t.ndim and t.ndim < a.ndim:
+        t = t.reshape(t.shape + (1,) * (a.ndim - t.ndim))
+    dot = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(dot < 0.0, -b, b)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin_theta = np.sin(theta)
+    near = sin_theta < 1e-6
+    safe = np.where(near, 1.0, sin_theta)
+    wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(near, t, np.sin(t * theta) / safe)
+    return quat_normalize(wa * a + wb * b)
+
+
+def quat_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The shortest rotation taking direction u to direction v."""
+    u = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), _EPS)
+    v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), _EPS)
+    w = 1.0 + np.sum(u * v, axis=-1, keepdims=True)
+    xyz = np.cross(u, v)
+    # Opposite directions: any axis perpendicular to u works; pick one away from u's dominant axis.
+    opposite = w[..., 0] < 1e-8
+    if np.any(opposite):
+        alt = np.where(np.abs(u[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+        perp = np.cross(u, alt)
+        xyz = np.where(opposite[..., None], perp, xyz)
+        w = np.where(opposite[..., None], 0.0, w)
+    return quat_normalize(np.concatenate([w, xyz], axis=-1))
+
+
+def quat_from_yaw(theta: np.ndarray) -> np.ndarray:
+    """Rotations by `theta` radians about the vertical (+y) axis."""
+    theta = np.asarray(theta, dtype=np.float64)
+    zero = np.zeros_like(theta)
+    return np.stack([np.cos(0.5 * theta), zero, np.sin(0.5 * theta), zero], axis=-1)
