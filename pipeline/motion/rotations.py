@@ -6,6 +6,8 @@ building scipy objects per call would cost more than the arithmetic.
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -67,7 +69,10 @@ def quat_to_euler(q: np.ndarray, order: str) -> np.ndarray:
     """Intrinsic Euler angles in degrees, listed in `order`, from quaternions."""
     q = np.asarray(q, dtype=np.float64)
     flat = q.reshape(-1, 4)
-    e = Rotation.from_quat(flat, scalar_first=True).as_euler(order.upper(), degrees=True)
+    with warnings.catch_warnings():
+        # At gimbal lock scipy sets the third angle to zero, which still encodes the same rotation.
+        warnings.simplefilter("ignore", UserWarning)
+        e = Rotation.from_quat(flat, scalar_first=True).as_euler(order.upper(), degrees=True)
     return e.reshape(q.shape[:-1] + (3,))
 
 

@@ -1,0 +1,80 @@
+"""Forward kinematics against an independent matrix-based implementation, and mirroring properties."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pipeline.motion import rotations as R
+from pipeline.motion.kinematics import fk, fk_torch
+from pipeline.motion.mirror import mirror
+from pipeline.motion.skeleton import Skeleton, mirror_indices
+
+NAMES = ["Hips", "Spine", "Head", "LeftArm", "LeftHand", "RightArm", "RightHand", "LeftLeg", "RightLeg"]
+PARENTS = [-1, 0, 1, 1, 3, 1, 5, 0, 0]
+
+
+def random_pose(rng: np.random.Generator, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    quats = R.quat_normalize(rng.normal(size=(frames, len(NAMES), 4)))
+    pos = rng.normal(scale=10.0, size=(frames, len(NAMES), 3))
+    return quats, pos
+
+
+def fk_matrices(quats: np.ndarray, pos: np.ndarray, parents: list[int]) -> np.ndarray:
+    """Reference FK with 4x4 homogeneous matrices."""
+    frames, joints = quats.shape[:2]
+    local = np.tile(np.eye(4), (frames, joints, 1, 1))
+    local[..., :3, :3] = R.quat_to_matrix(quats)
+    local[..., :3, 3] = pos
+    world = np.empty_like(local)
+    for j, p in enumerate(parents):
+        world[:, j] = local[:, j] if p < 0 else world[:, p] @ local[:, j]
+    return world[..., :3, 3]
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_fk_matches_matrix_reference(seed: int) -> None:
+    quats, pos = random_pose(np.random.default_rng(seed), 3)
+    _, gp = fk(quats, pos, PARENTS)
+    np.testing.assert_allclose(gp, fk_matrices(quats, pos, PARENTS), atol=1e-9)
+
+
+@settings(deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_fk_torch_matches_numpy(seed: int) -> None:
+    quats, pos = random_pose(np.random.default_rng(seed), 4)
+    gq, gp = fk(quats, pos, PARENTS)
+    tq, tp = fk_torch(torch.tensor(quats), torch.tensor(pos), PARENTS)
+    np.testing.assert_allclose(tp.numpy(), gp, atol=1e-9)
+    np.testing.assert_allclose(tq.numpy(), gq, atol=1e-12)
+
+
+def test_fk_torch_gradients_flow() -> None:
+    quats, pos = random_pose(np.random.default_rng(0), 2)
+    tq = torch.tensor(quats, requires_grad=True)
+    tp = torch.tensor(pos, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda q, p: fk_torch(q, p, PARENTS)[1], (tq, tp))
+
+
+def test_mirror_indices_conventions() -> None:
+    names = ["Hips", "LeftArm", "RightArm", "LHipJoint", "RHipJoint", "LowerBack", "Hand_L", "Hand_R", "Spine"]
+    assert mirror_indices(names).tolist() == [0, 2, 1, 4, 3, 5, 7, 6, 8]
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_mirror_twice_is_identity(seed: int) -> None:
+    quats, pos = random_pose(np.random.default_rng(seed), 5)
+    q2, p2 = mirror(*mirror(quats, pos, NAMES), NAMES)
+    np.testing.assert_array_equal(q2, quats)
+    np.testing.assert_array_equal(p2, pos)
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_mirrored_fk_is_reflected_fk_of_swapped_joints(seed: int) -> None:
+    quats, pos = random_pose(np.random.default_rng(seed), 5)
+    _, gp = fk(quats, pos, PARENTS)
+    mq, mp = mirror(quats, pos, NAMES)
+    _, gm = fk(mq, mp, PARENTS)
+    swap = Skeleton(NAMES, PARENTS, pos[0]).mirror_indices()
+    np.testing.assert_allclose(gm, gp[:, swap] * np.array([-1.0, 1.0, 1.0]), atol=1e-9)
