@@ -38,3 +38,21 @@ def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = 
     if overrides:
         cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
     return cfg  # type: ignore[return-value]
+
+
+def write_params(path: str | Path = PARAMS, overrides: Sequence[str] = ()) -> None:
+    """Write the composition of conf/ (plus overrides) as params.yaml, as DVC's Hydra integration does."""
+    from pipeline.io import atomic_path
+
+    text = "# Generated from conf/ by `python -m pipeline.config`; do not edit by hand.\n"
+    text += OmegaConf.to_yaml(compose(overrides), resolve=True)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+if __name__ == "__main__":
+    import sys
+
+    from pipeline.cli import entry_point
+
+    entry_point(lambda: write_params(PARAMS, sys.argv[1:]))()

@@ -1,0 +1,205 @@
+"""The `features` stage: mirror and speed-augment every take, extract pose and speech features, and
+compute normalisation statistics on the training split (DESIGN.md section 2).
+
+Outputs (compact .npy arrays and CSV/JSON, no pickles) in `<paths.processed>/features/`:
+anim.npy (N, 1134) float32, audio.npy (N, 81) float32, root_pos.npy (N, 3), root_rot.npy (N, 4),
+clips.csv (one row per clip with its frame range), skeleton.json and stats.npz.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing as mp
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from pipeline import audio as audio_mod
+from pipeline.cli import entry_point
+from pipeline.config import load_params
+from pipeline.errors import UserError
+from pipeline.io import atomic_dir
+from pipeline.motion import bvh as bvh_mod
+from pipeline.motion.features import BLOCKS, block_slices, extract, output_dim
+from pipeline.motion.mirror import mirror
+
+log = logging.getLogger(__name__)
+
+CLIP_COLUMNS = ["clip", "take", "style", "mirror", "speed", "start", "stop", "split"]
+
+
+@dataclass
+class Clip:
+    """Features of one (take, mirror, speed) variant."""
+
+    meta: dict[str, Any]
+    anim: np.ndarray
+    audio: np.ndarray
+    root_pos: np.ndarray
+    root_rot: np.ndarray
+
+
+def _base_name(take: str) -> str:
+    """Strip the `_x_1_0` length-ratio suffix of a ZEGGS take name."""
+    return re.sub(r"_x_\d+_\d+$", "", take)
+
+
+def clip_name(take: str, mirrored: bool, speed: float) -> str:
+    """Clip name in the authors' convention: `NNN_Style_K[_mirror]_x_1_0`."""
+    ratio = f"{speed:.1f}".replace(".", "_")
+    return f"{_base_name(take)}{'_mirror' if mirrored else ''}_x_{ratio}"
+
+
+def take_clips(row: Mapping[str, Any], cfg: Mapping[str, Any]) -> list[Clip]:
+    """All feature clips of one take: speed ratios x (original, mirrored)."""
+    fps = float(cfg["data"]["fps"])
+    acfg = cfg["audio"]
+    fcfg = cfg["features"]
+    bvh = bvh_mod.read_bvh(row["bvh"])
+    sr = int(acfg["sample_rate"])
+    wave = audio_mod.load_audio(row["wav"], sr)
+    ratios = [1.0] + [float(r) for r in fcfg["speed_ratios"] if float(r) != 1.0]
+    out: list[Clip] = []
+    for ratio in ratios:
+        if ratio == 1.0:
+            b, w = bvh, wave
+        else:
+            import librosa
+
+            # Playing a take faster by 1/ratio: motion resampled as if captured at fps/ratio,
+            # audio resampled the same way (pitch shifts with it, as in the authors' augmentation).
+            b = bvh_mod.resample(bvh, fps / ratio)
+            b.frame_time = 1.0 / fps
+            w = librosa.resample(wave, orig_sr=sr, target_sr=int(round(sr * ratio)), res_type="soxr_hq")
+        quats, positions = bvh_mod.bvh_to_local(b)
+        speech = audio_mod.speech_features(w, sr, acfg, n_frames=quats.shape[0], fps=fps)
+        variants = [False, True] if fcfg["mirror"] else [False]
+        for mirrored in variants:
+            q, p = mirror(quats, positions, b.names) if mirrored else (quats, positions)
+            f = extract(q, p, b.parents, b.names, 1.0 / fps, spine_joint=fcfg["spine_joint"],
+                        head_joint=fcfg["head_joint"], gaze_distance=float(fcfg["gaze_distance"]))
+            meta = {"clip": clip_name(row["take"], mirrored, ratio), "take": row["take"], "style": row["style"],
+                    "mirror": mirrored, "speed": ratio, "split": row["split"]}
+            out.append(Clip(meta, f.anim.astype(np.float32), speech, f.root_pos.astype(np.float32),
+                            f.root_rot.astype(np.float32)))
+    return out
+
+
+def _worker(args: tuple[dict[str, Any], dict[str, Any]]) -> list[Clip]:
+    row, cfg = args
+    return take_clips(row, cfg)
+
+
+def block_std(x: np.ndarray, mean: np.ndarray, slices: Mapping[str, slice]) -> np.ndarray:
+    """One standard deviation per feature block (about the per-dimension means), broadcast to every dim."""
+    std = np.empty(x.shape[1])
+    for sl in slices.values():
+        std[sl] = np.sqrt(np.mean(np.square(x[:, sl] - mean[sl])))
+    return std
+
+
+def frame_mask(clips: pd.DataFrame, total: int, trim: int, keep: np.ndarray) -> np.ndarray:
+    """Boolean mask of frames in the kept clips, skipping `trim` frames at each end of every clip."""
+    mask = np.zeros(total, dtype=bool)
+    for start, stop in clips.loc[keep, ["start", "stop"]].itertuples(index=False):
+        mask[start + trim: stop - trim] = True
+    return mask
+
+
+def compute_stats(
+    anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5
+) -> dict[str, np.ndarray]:
+    """Normalisation statistics over the masked frames (DESIGN.md section 2).
+
+    Input: per-dimension mean, one std per block. Output (pose state y): per-dimension mean and std,
+    constant dimensions (std below `eps`) get std 1 so that normalising them is a no-op. Audio:
+    per-dimension mean and one std over all bins, as in the authors' statistics.
+    """
+    if not mask.any():
+        raise UserError("no training frames to compute normalisation statistics from")
+    x = anim[mask].astype(np.float64)
+    in_mean = x.mean(axis=0)
+    in_std = block_std(x, in_mean, block_slices(num_joints))
+    y = x[:, : output_dim(num_joints)]
+    out_std = y.std(axis=0)
+    a = audio[mask].astype(np.float64)
+    a_mean = a.mean(axis=0)
+    a_std = np.full(a.shape[1], np.sqrt(np.mean(np.square(a - a_mean))))
+    return {
+        "anim_input_mean": in_mean.astype(np.float32),
+        "anim_input_std": np.where(in_std < eps, 1.0, in_std).astype(np.float32),
+        "anim_output_mean": y.mean(axis=0).astype(np.float32),
+        "anim_output_std": np.where(out_std < eps, 1.0, out_std).astype(np.float32),
+        "audio_input_mean": a_mean.astype(np.float32),
+        "audio_input_std": np.where(a_std < eps, 1.0, a_std).astype(np.float32),
+    }
+
+
+def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.DataFrame:
+    """Run the whole stage; returns the clip table."""
+    if not manifest_path.exists():
+        raise UserError("manifest not found (run the ingest stage first)", manifest_path)
+    manifest = pd.read_csv(manifest_path)
+    rows = manifest.to_dict("records")
+    workers = max(1, min(int(cfg["features"]["workers"]), len(rows)))
+    jobs = [(r, cfg) for r in rows]
+    clips: list[Clip] = []
+    bar = tqdm(total=len(rows), desc="features", unit="take", file=sys.stderr)
+    if workers == 1:
+        for job in jobs:
+            clips.extend(_worker(job))
+            bar.update()
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for result in pool.imap(_worker, jobs):
+                clips.extend(result)
+                bar.update()
+    bar.close()
+
+    first = bvh_mod.read_bvh(rows[0]["bvh"])
+    num_joints = len(first.names)
+    starts = np.cumsum([0] + [len(c.anim) for c in clips])
+    table = pd.DataFrame([c.meta for c in clips])
+    table["start"], table["stop"] = starts[:-1], starts[1:]
+    table = table[CLIP_COLUMNS]
+    anim = np.concatenate([c.anim for c in clips])
+    speech = np.concatenate([c.audio for c in clips])
+    trim = int(cfg["features"]["stats_trim"])
+    stats = compute_stats(anim, speech, frame_mask(table, len(anim), trim, (table["split"] == "train").to_numpy()),
+                          num_joints)
+
+    with atomic_dir(out_dir) as tmp:
+        np.save(tmp / "anim.npy", anim)
+        np.save(tmp / "audio.npy", speech)
+        np.save(tmp / "root_pos.npy", np.concatenate([c.root_pos for c in clips]))
+        np.save(tmp / "root_rot.npy", np.concatenate([c.root_rot for c in clips]))
+        table.to_csv(tmp / "clips.csv", index=False)
+        (tmp / "skeleton.json").write_text(json.dumps({
+            "names": list(first.names), "parents": [int(p) for p in first.parents],
+            "offsets": np.asarray(first.offsets).tolist(), "fps": float(cfg["data"]["fps"]),
+            "blocks": {k: [v.start, v.stop] for k, v in block_slices(num_joints).items()},
+        }, indent=1))
+        np.savez(tmp / "stats.npz", **stats)
+    log.info("wrote %d clips, %d frames (%s) to %s", len(table), len(anim), ", ".join(BLOCKS), out_dir)
+    return table
+
+
+@entry_point
+def main(argv: Sequence[str] | None = None) -> None:
+    """`python -m pipeline.data.featurize [key=value ...]`: the DVC `features` stage."""
+    cfg = load_params(sys.argv[1:] if argv is None else argv)
+    from omegaconf import OmegaConf
+
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    processed = Path(plain["paths"]["processed"])
+    build(plain, processed / "manifest.csv", processed / "features")
+
+
+if __name__ == "__main__":
+    main()
