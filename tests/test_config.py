@@ -51,3 +51,28 @@ def test_stage_commands_exist_as_modules() -> None:
         out = subprocess.run([sys.executable, "-c", f"import importlib.util as u; print(u.find_spec('{module}') is not None)"],
                              capture_output=True, text=True, cwd=ROOT)
         assert out.stdout.strip() == "True", f"stage {name}: module {module} not found"
+
+
+def test_dvc_exp_run_composes_conf_with_overrides(tmp_path) -> None:
+    """`dvc exp run -S data=zeggs` composes conf/ through DVC's Hydra integration (dry run, on a copy)."""
+    import shutil
+
+    for name in ("conf", ".dvc"):
+        shutil.copytree(ROOT / name, tmp_path / name, ignore=shutil.ignore_patterns("cache", "tmp"))
+    shutil.copy(PARAMS, tmp_path / "params.yaml")
+    # A probe stage that echoes composed values; the real stages read params.yaml the same way.
+    (tmp_path / "dvc.yaml").write_text(
+        "stages:\n  probe:\n    cmd: echo source=${data.source} model=${model.generator.hidden_dim}\n"
+        "    params: [data.source]\n    outs: [probe.txt]\n"
+    )
+    env = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    import os
+
+    env = {**os.environ, **env}
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
+        subprocess.run(cmd, cwd=tmp_path, check=True, env=env)
+    dvc = [sys.executable, "-m", "dvc"]
+    out = subprocess.run(dvc + ["exp", "run", "--dry", "-S", "data=zeggs", "-S", "model=zeggs"], cwd=tmp_path,
+                         capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert "source=zeggs model=1024" in out.stdout
