@@ -103,8 +103,16 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
 
 def quat_to_xy(q: np.ndarray) -> np.ndarray:
     """2-axis representation (..., 6): the rotation matrix's first two columns, x axis then y axis."""
-    m = quat_to_matrix(q)
-    return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
+    # Only the six entries needed, without building the full matrix (a hot path of the features stage).
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    out = np.empty(q.shape[:-1] + (6,), dtype=np.result_type(q.dtype, np.float32))
+    out[..., 0] = 1 - 2 * (y * y + z * z)
+    out[..., 1] = 2 * (x * y + w * z)
+    out[..., 2] = 2 * (x * z - w * y)
+    out[..., 3] = 2 * (x * y - w * z)
+    out[..., 4] = 1 - 2 * (x * x + z * z)
+    out[..., 5] = 2 * (y * z + w * x)
+    return out
 
 
 def xy_to_matrix(xy: np.ndarray) -> np.ndarray:
