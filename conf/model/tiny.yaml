@@ -1,1 +1,20 @@
-# owned by its stage's module; filled in as that module lands
+# A small ZeroEGGS for CPU runs on the synthetic corpus (trains in a few minutes on 2 cores).
+# Same architecture as model=zeggs, narrower layers and a one-layer GRU.
+n_joints: 75
+audio_dim: 81
+speech:
+  hidden_dim: 32
+  output_dim: 32
+  kernel_size: 31
+  dropout: 0.1
+style:
+  hidden_dim: 128
+  embedding_dim: 32
+  heads: 2
+  conv_dropout: 0.1
+  attn_dropout: 0.1
+  kernel_size: 3
+generator:
+  hidden_dim: 192
+  layers: 1
+  init_hidden_dim: 192

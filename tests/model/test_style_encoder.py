@@ -1,0 +1,74 @@
+"""Style encoder: any length, masked batching equal to encoding alone, attention equal to torch's MHA,
+the positional encoding formula, and temperature as a scale on sigma."""
+from __future__ import annotations
+
+import math
+
+import torch
+
+from pipeline.model.style_encoder import StyleEncoder, positional_encoding, sample_embedding
+
+
+def _encoder(seed: int = 0) -> StyleEncoder:
+    torch.manual_seed(seed)
+    return StyleEncoder(12, 16, 4, heads=2, conv_dropout=0.2, attn_dropout=0.1).eval()
+
+
+def test_padded_batch_equals_each_example_alone():
+    enc = _encoder()
+    g = torch.Generator().manual_seed(1)
+    lengths = [37, 64, 5]
+    examples = [torch.randn(n, 12, generator=g) for n in lengths]
+    batch = torch.zeros(3, 64, 12)
+    for i, ex in enumerate(examples):
+        batch[i, : len(ex)] = ex
+    batch[0, 37:] = 100.0  # garbage in the padding must not leak into the result
+    with torch.no_grad():
+        mu, logvar = enc(batch, torch.tensor(lengths))
+        for i, ex in enumerate(examples):
+            mu_i, logvar_i = enc(ex[None])
+            assert torch.allclose(mu[i], mu_i[0], atol=1e-5)
+            assert torch.allclose(logvar[i], logvar_i[0], atol=1e-5)
+
+
+def test_attention_matches_torch_multihead_attention():
+    enc = _encoder(2)
+    x = torch.randn(3, 20, 8)
+    pad = torch.zeros(3, 20, dtype=torch.bool)
+    pad[1, 13:] = True
+    with torch.no_grad():
+        for mask in (None, pad):
+            ours = enc._self_attention(x, mask)
+            ref, _ = enc.attn(x, x, x, key_padding_mask=mask, need_weights=False)
+            valid = ~pad if mask is not None else torch.ones_like(pad)
+            assert torch.allclose(ours[valid], ref[valid], atol=1e-5)
+
+
+def test_examples_longer_than_any_fixed_table():
+    enc = _encoder(3)
+    with torch.no_grad():
+        mu, logvar = enc(torch.randn(1, 20_500, 12))  # the authors' table stops at 20,000 frames
+    assert mu.shape == (1, 4) and torch.isfinite(mu).all() and torch.isfinite(logvar).all()
+
+
+def test_positional_encoding_formula():
+    pe = positional_encoding(30_001, 8)
+    t, i = 30_000, 2
+    w = 1.0 / 10000 ** (2 * i / 8)
+    assert math.isclose(pe[t, 2 * i].item(), math.sin(t * w), abs_tol=2e-3)
+    assert math.isclose(pe[t, 2 * i + 1].item(), math.cos(t * w), abs_tol=2e-3)
+    assert torch.allclose(pe[:, 0], torch.sin(torch.arange(30_001.0)))
+
+
+def test_temperature_scales_sigma():
+    mu = torch.full((20_000, 3), 2.0)
+    logvar = torch.log(torch.tensor([0.25, 1.0, 4.0]))[None].expand(20_000, 3)
+    assert torch.equal(sample_embedding(mu, logvar, 0.0), mu)
+    for temp in (0.5, 1.0, 2.0):
+        e = sample_embedding(mu, logvar, temp, torch.Generator().manual_seed(4))
+        std = (e - mu).std(0)
+        expected = temp * torch.tensor([0.5, 1.0, 2.0])
+        assert torch.allclose(std, expected, rtol=0.03)
+    a = sample_embedding(mu, logvar, 1.0, torch.Generator().manual_seed(5))
+    b = sample_embedding(mu, logvar, 1.0, torch.Generator().manual_seed(5))
+    assert torch.equal(a, b)
