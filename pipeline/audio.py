@@ -63,8 +63,8 @@ def _read(path: Path) -> tuple[np.ndarray, int]:
         return (data[:, None] if data.ndim == 1 else data.T), int(sr)
 
 
-def load_audio(path: str | Path, sample_rate: int) -> np.ndarray:
-    """Load WAV/FLAC/AIFF (any rate, bit depth, channel count) as mono float32 at `sample_rate`."""
+def read_audio(path: str | Path) -> tuple[np.ndarray, int]:
+    """Read an audio file at its own rate as mono float32 (UserError naming it if unreadable or bad)."""
     path = Path(path)
     if not path.is_file():
         raise UserError("audio file not found", path)
@@ -73,11 +73,16 @@ def load_audio(path: str | Path, sample_rate: int) -> np.ndarray:
         raise UserError("audio file holds no samples", path)
     if not np.all(np.isfinite(data)):
         raise UserError("audio holds NaN or infinite samples", path)
-    mono = data.mean(axis=1, dtype=np.float64)
+    return np.ascontiguousarray(data.mean(axis=1, dtype=np.float64), dtype=np.float32), sr
+
+
+def load_audio(path: str | Path, sample_rate: int) -> np.ndarray:
+    """Load WAV/FLAC/AIFF (any rate, bit depth, channel count) as mono float32 at `sample_rate`."""
+    mono, sr = read_audio(path)
     if sr != sample_rate:
         import librosa
 
-        mono = librosa.resample(mono, orig_sr=sr, target_sr=sample_rate, res_type="soxr_hq")
+        mono = librosa.resample(mono.astype(np.float64), orig_sr=sr, target_sr=sample_rate, res_type="soxr_hq")
     return np.ascontiguousarray(mono, dtype=np.float32)
 
 
