@@ -1,0 +1,775 @@
+"""BVH files: a vectorised reader and writer, Euler <-> local quaternions, and frame-rate conversion.
+
+Conventions (docs/ARCHITECTURE.md): a joint whose channels read `Zrotation Yrotation Xrotation` has
+R = Rz(z) Ry(y) Rx(x), i.e. scipy `Rotation.from_euler("ZYX", [z, y, x], degrees=True)` (intrinsic,
+order as written). Quaternions are w-first. A joint's local position is its OFFSET, with any axis that
+has a position channel replaced by that channel's value (as Blender and the ZEGGS tools read it).
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import logging
+import re
+import statistics
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pipeline.cli import entry_point
+from pipeline.errors import UserError
+from pipeline.io import atomic_path
+
+log = logging.getLogger(__name__)
+
+_CHANNEL_RE = re.compile(r"^([XYZ])(position|rotation)$", re.IGNORECASE)
+_MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?(?:\n|$)", re.MULTILINE)
+_FRAMES_RE = re.compile(r"^\s*Frames\s*:\s*(\S+)\s*$")
+_FRAME_TIME_RE = re.compile(r"^\s*Frame\s+Time\s*:\s*(\S+)\s*$")
+# Frame times are usually printed to 5-7 significant digits (".0083333" for 120 fps); a rate within
+# this relative distance of an integer is taken to be that integer, so 120 -> 60 fps hits every
+# second source frame exactly instead of drifting by 4e-6 frames per frame.
+_RATE_SNAP_REL = 1e-4
+# Above this magnitude (after scaling by 10**precision) the integer digit formatter could lose exactness.
+_FAST_FORMAT_LIMIT = 2.0**52
+_NEG_ZERO_RE = re.compile(r"(?<![0-9.])-(0(?:\.0*)?)(?=[ \n])")
+
+
+@dataclass
+class BVH:
+    """A BVH file in memory: skeleton, channel layout and the raw channel values of every frame."""
+
+    names: list[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: list[list[str]]
+    end_sites: dict[int, np.ndarray] = field(default_factory=dict)
+    frame_time: float = 1.0 / 60.0
+    motion: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames."""
+        return int(self.motion.shape[0])
+
+    @property
+    def fps(self) -> float:
+        """Frame rate (1 / frame_time), unrounded."""
+        return 1.0 / self.frame_time
+
+    def channel_slices(self) -> list[slice]:
+        """Per joint, the slice of its channels in `motion`."""
+        starts = np.concatenate(([0], np.cumsum([len(c) for c in self.channels])))
+        return [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:])]
+
+
+# ----------------------------------------------------------------------------------------------- reading
+
+
+class _Tokens:
+    """Whitespace tokens of the HIERARCHY block, each with its 1-based line number, for error messages."""
+
+    def __init__(self, header: str, path: Path) -> None:
+        self.items: list[tuple[str, int]] = [
+            (tok, lineno) for lineno, line in enumerate(header.splitlines(), 1) for tok in line.split()
+        ]
+        self.pos = 0
+        self.path = path
+        self.last_line = header.count("\n") + 1
+
+    def error(self, message: str, line: int | None = None) -> UserError:
+        return UserError(f"line {line if line is not None else self.last_line}: {message}", self.path)
+
+    def next(self, what: str) -> tuple[str, int]:
+        if self.pos >= len(self.items):
+            raise self.error(f"unexpected end of HIERARCHY, expected {what}")
+        item = self.items[self.pos]
+        self.pos += 1
+        return item
+
+    def peek(self) -> tuple[str, int] | None:
+        return self.items[self.pos] if self.pos < len(self.items) else None
+
+    def expect(self, word: str) -> int:
+        tok, line = self.next(f"'{word}'")
+        if tok != word:
+            raise self.error(f"expected '{word}', found '{tok}'", line)
+        return line
+
+    def number(self, what: str) -> float:
+        tok, line = self.next(what)
+        try:
+            value = float(tok)
+        except ValueError:
+            raise self.error(f"bad number '{tok}' in {what}", line) from None
+        if not np.isfinite(value):
+            raise self.error(f"non-finite value '{tok}' in {what}", line)
+        return value
+
+
+def _parse_hierarchy(header: str, path: Path):
+    """Parse the HIERARCHY block into names, parents, offsets, channels and End Sites."""
+    toks = _Tokens(header, path)
+    first = toks.peek()
+    if first is None or first[0].upper() != "HIERARCHY":
+        raise UserError("missing HIERARCHY (not a BVH file?)", path)
+    toks.pos += 1
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[tuple[float, float, float] | None] = []
+    channels: list[list[str]] = []
+    end_sites: dict[int, np.ndarray] = {}
+    seen: dict[str, int] = {}
+
+    def parse_offset(what: str) -> tuple[float, float, float]:
+        return (toks.number(what), toks.number(what), toks.number(what))
+
+    def parse_channels(joint: int, line: int) -> list[str]:
+        tok, cline = toks.next("channel count")
+        try:
+            n = int(tok)
+        except ValueError:
+            raise toks.error(f"bad channel count '{tok}' for joint '{names[joint]}'", cline) from None
+        if n < 0:
+            raise toks.error(f"negative channel count for joint '{names[joint]}'", cline)
+        out: list[str] = []
+        for _ in range(n):
+            name, nline = toks.next(f"{n} channel names for joint '{names[joint]}'")
+            m = _CHANNEL_RE.match(name)
+            if m is None:
+                raise toks.error(
+                    f"joint '{names[joint]}' declares {n} channels but '{name}' is not a channel name"
+                    if name in ("JOINT", "End", "}", "OFFSET", "CHANNELS")
+                    else f"unknown channel '{name}' for joint '{names[joint]}'",
+                    nline,
+                )
+            canon = m.group(1).upper() + m.group(2).lower()
+            if canon in out:
+                raise toks.error(f"duplicate channel '{canon}' for joint '{names[joint]}'", nline)
+            out.append(canon)
+        return out
+
+    def parse_end_site(parent: int, line: int) -> None:
+        site, sline = toks.next("'Site'")
+        if site.lower() != "site":
+            raise toks.error(f"expected 'End Site', found 'End {site}'", sline)
+        if parent in end_sites:
+            raise toks.error(f"joint '{names[parent]}' has more than one End Site", line)
+        toks.expect("{")
+        offset = None
+        while True:
+            tok, tline = toks.next("'}' closing the End Site")
+            if tok == "}":
+                break
+            if tok == "OFFSET":
+                offset = parse_offset(f"End Site OFFSET of '{names[parent]}'")
+            else:
+                raise toks.error(f"unexpected '{tok}' in End Site of '{names[parent]}'", tline)
+        if offset is None:
+            raise toks.error(f"End Site of '{names[parent]}' has no OFFSET", line)
+        end_sites[parent] = np.array(offset, dtype=np.float64)
+
+    def parse_joint(parent: int, line: int) -> None:
+        name, nline = toks.next("a joint name")
+        if name in ("{", "}"):
+            raise toks.error("joint without a name", nline)
+        if name in seen:
+            raise toks.error(f"duplicate joint name '{name}'", nline)
+        j = len(names)
+        seen[name] = j
+        names.append(name)
+        parents.append(parent)
+        offsets.append(None)
+        channels.append([])
+        tok, bline = toks.next(f"'{{' after joint '{name}'")
+        if tok != "{":
+            raise toks.error(f"expected '{{' after joint '{name}', found '{tok}' (joint names may not contain spaces)", bline)
+        has_channels = False
+        while True:
+            tok, tline = toks.next(f"'}}' closing joint '{name}'")
+            if tok == "}":
+                break
+            if tok == "OFFSET":
+                offsets[j] = parse_offset(f"OFFSET of '{name}'")
+            elif tok == "CHANNELS":
+                if has_channels:
+                    raise toks.error(f"joint '{name}' has two CHANNELS lines", tline)
+                channels[j] = parse_channels(j, tline)
+                has_channels = True
+            elif tok == "JOINT":
+                parse_joint(j, tline)
+            elif tok == "End":
+                parse_end_site(j, tline)
+            elif tok == "ROOT":
+                raise toks.error(f"ROOT inside joint '{name}'", tline)
+            else:
+                raise toks.error(f"unexpected '{tok}' in joint '{name}'", tline)
+        if offsets[j] is None:
+            raise toks.error(f"joint '{name}' has no OFFSET", line)
+
+    item = toks.peek()
+    if item is None or item[0] != "ROOT":
+        raise toks.error("expected ROOT after HIERARCHY", item[1] if item else None)
+    toks.pos += 1
+    parse_joint(-1, item[1])
+    rest = toks.peek()
+    if rest is not None:
+        what = "a second ROOT (several skeletons in one file are not supported)" if rest[0] == "ROOT" else f"'{rest[0]}'"
+        raise toks.error(f"unexpected {what} after the ROOT joint", rest[1])
+    return (
+        names,
+        np.array(parents, dtype=np.int64),
+        np.array(offsets, dtype=np.float64).reshape(-1, 3),
+        channels,
+        end_sites,
+    )
+
+
+def _diagnose_motion(lines: list[str], first_line: int, n_channels: int, n_frames: int, path: Path) -> UserError:
+    """Slow path, only on failure: find the first bad line of the MOTION block and say what is wrong."""
+    frame = 0
+    for i, line in enumerate(lines):
+        toks = line.split()
+        if not toks:
+            continue
+        lineno = first_line + i
+        for col, tok in enumerate(toks, 1):
+            try:
+                value = float(tok)
+            except ValueError:
+                return UserError(f"line {lineno}: bad number '{tok}' (frame {frame}, value {col})", path)
+            if not np.isfinite(value):
+                return UserError(f"line {lineno}: non-finite value '{tok}' (frame {frame}, value {col})", path)
+        if len(toks) != n_channels:
+            return UserError(
+                f"line {lineno}: frame {frame} has {len(toks)} values but the HIERARCHY declares {n_channels} channels",
+                path,
+            )
+        frame += 1
+    if frame < n_frames:
+        return UserError(f"truncated motion: 'Frames: {n_frames}' but only {frame} frames found", path)
+    return UserError(f"frame count mismatch: 'Frames: {n_frames}' but {frame} frames found", path)
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise UserError("file not found", path) from None
+    except IsADirectoryError:
+        raise UserError("is a directory, expected a BVH file", path) from None
+    except OSError as err:
+        raise UserError(f"cannot read file ({err.strerror})", path) from None
+
+
+def _decode(raw: bytes) -> str:
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        # joint names from old exporters are sometimes Latin-1; the numbers are ASCII either way
+        return raw.decode("latin-1")
+
+
+def read_bvh(path: str | Path) -> BVH:
+    """Read a BVH file (any hierarchy, channel layout and line endings); UserError on malformed input."""
+    path = Path(path)
+    raw = _read_bytes(path)
+    m = _MOTION_RE.search(raw)
+    if m is None:
+        if not raw.lstrip()[:9].upper().startswith(b"HIERARCHY"):
+            raise UserError("missing HIERARCHY (not a BVH file?)", path)
+        raise UserError("missing MOTION section", path)
+    header = _decode(raw[: m.start()])
+    names, parents, offsets, channels, end_sites = _parse_hierarchy(header, path)
+
+    # Frames: and Frame Time: lines, tolerating blank lines between them
+    lineno = header.count("\n") + 1  # line of MOTION
+    pos = m.end()
+    values: dict[str, str] = {}
+    for key, regex in (("Frames", _FRAMES_RE), ("Frame Time", _FRAME_TIME_RE)):
+        while True:
+            if pos >= len(raw):
+                raise UserError(f"line {lineno}: missing '{key}:' line after MOTION", path)
+            end = raw.find(b"\n", pos)
+            end = len(raw) if end < 0 else end
+            line = _decode(raw[pos:end])
+            pos = end + 1
+            lineno += 1
+            if line.strip():
+                break
+        mm = regex.match(line)
+        if mm is None:
+            raise UserError(f"line {lineno}: expected '{key}: ...', found '{line.strip()[:60]}'", path)
+        values[key] = mm.group(1)
+    try:
+        n_frames = int(values["Frames"])
+        if n_frames < 0:
+            raise ValueError
+    except ValueError:
+        raise UserError(f"line {lineno - 1}: bad frame count '{values['Frames']}'", path) from None
+    try:
+        frame_time = float(values["Frame Time"])
+    except ValueError:
+        raise UserError(f"line {lineno}: bad frame time '{values['Frame Time']}'", path) from None
+    if not (np.isfinite(frame_time) and frame_time > 0):
+        raise UserError(f"line {lineno}: frame time must be positive, found '{values['Frame Time']}'", path)
+
+    n_channels = sum(len(c) for c in channels)
+    body = raw[pos:]
+    motion = None
+    if not body.strip():
+        if n_frames == 0 or n_channels == 0:
+            motion = np.zeros((n_frames, n_channels))
+    elif n_frames > 0 and n_channels > 0:
+        try:
+            # numpy's C parser: ~3x faster than float() per token; one frame per line
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                motion = np.loadtxt(io.BytesIO(body), dtype=np.float64, comments=None, ndmin=2)
+        except ValueError:
+            motion = None
+        if motion is not None and (motion.shape != (n_frames, n_channels) or not np.isfinite(motion).all()):
+            motion = None
+    if motion is None:
+        raise _diagnose_motion(_decode(body).splitlines(), lineno + 1, n_channels, n_frames, path)
+    return BVH(names, parents, offsets, channels, end_sites, frame_time, motion)
+
+
+# ----------------------------------------------------------------------------------------------- writing
+
+
+def _lut3() -> np.ndarray:
+    digits = np.arange(1000)
+    return np.stack([48 + digits // 100, 48 + digits // 10 % 10, 48 + digits % 10], axis=1).astype(np.uint8)
+
+
+_LUT3 = _lut3()
+
+
+def format_values(values: np.ndarray, precision: int = 6) -> bytes:
+    """Rows of numbers as '%.{precision}f' text, space separated, one row per line (vectorised)."""
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim != 2:
+        raise ValueError(f"expected a 2-D array, got shape {values.shape}")
+    n_rows, n_cols = values.shape
+    if values.size == 0:
+        return b"\n" * n_rows
+    if not np.isfinite(values).all():
+        raise ValueError("cannot write non-finite values to a BVH file")
+    scaled = np.rint(values.ravel() * 10.0**precision)
+    if np.abs(scaled).max() >= _FAST_FORMAT_LIMIT or precision > 15:
+        row = " ".join([f"%.{precision}f"] * n_cols) + "\n"
+        text = (row * n_rows) % tuple(values.ravel().tolist())
+        return _NEG_ZERO_RE.sub(r"\1", text).encode("ascii")
+    ints = scaled.astype(np.int64)
+    neg = ints < 0
+    mag = np.abs(ints)
+    ipart, fpart = np.divmod(mag, 10**precision)
+    n_int_digits = len(str(int(ipart.max())))
+    # integer part right-aligned in groups of three digits; leading zeros become 0 bytes, dropped below
+    n_groups = -(-n_int_digits // 3)
+    width_int = 3 * n_groups
+    width = 1 + width_int + (1 + precision if precision else 0) + 1
+    out = np.zeros((mag.size, width), dtype=np.uint8)
+    out[:, 0] = np.where(neg, 45, 0)
+    rest = ipart
+    for g in range(n_groups):
+        rest, group = np.divmod(rest, 1000)
+        col = 1 + width_int - 3 * (g + 1)
+        out[:, col : col + 3] = _LUT3[group]
+    # blank leading zeros: digit k (from the right) is shown when ipart >= 10**k, the units digit always
+    for k in range(1, width_int):
+        col = width_int - k
+        out[ipart < 10**k, col] = 0
+    if precision:
+        out[:, 1 + width_int] = 46
+        frac_groups = -(-precision // 3)
+        padded = fpart * 10 ** (3 * frac_groups - precision)
+        buf = np.empty((mag.size, 3 * frac_groups), dtype=np.uint8)
+        for g in range(frac_groups):
+            padded, group = np.divmod(padded, 1000)
+            c = 3 * (frac_groups - 1 - g)
+            buf[:, c : c + 3] = _LUT3[group]
+        out[:, 2 + width_int : 2 + width_int + precision] = buf[:, :precision]
+    out[:, -1] = 32
+    out.reshape(n_rows, n_cols, width)[:, -1, -1] = 10
+    flat = out.ravel()
+    return flat[flat != 0].tobytes()
+
+
+def _format_frame_time(frame_time: float) -> str:
+    # enough digits that 1/120 and 1/60 survive a round trip to ~1e-10, leading zero for strict importers
+    s = f"{frame_time:.10f}".rstrip("0")
+    return s + "0" if s.endswith(".") else s
+
+
+def _check_layout(bvh: BVH) -> None:
+    """Programming errors (not user input): the arrays must describe one writable file."""
+    J = len(bvh.names)
+    if J == 0:
+        raise ValueError("a BVH needs at least one joint")
+    parents = np.asarray(bvh.parents)
+    if parents.shape != (J,) or np.asarray(bvh.offsets).shape != (J, 3) or len(bvh.channels) != J:
+        raise ValueError("names, parents, offsets and channels disagree on the number of joints")
+    if parents[0] != -1 or (parents[1:] < 0).any() or (parents[1:] >= np.arange(1, J)).any():
+        raise ValueError("parents must have the single root first and every parent before its child")
+    # file order must be a depth-first pre-order: a joint's parent is on the current root path
+    stack: list[int] = [0]
+    for j in range(1, J):
+        while stack and stack[-1] != parents[j]:
+            stack.pop()
+        if not stack:
+            raise ValueError(f"joint order is not depth-first (joint {bvh.names[j]!r}); BVH cannot express it")
+        stack.append(j)
+    for name in bvh.names:
+        if not name or any(c.isspace() for c in name) or name in ("{", "}"):
+            raise ValueError(f"joint name {name!r} cannot be written to a BVH file")
+    if len(set(bvh.names)) != J:
+        raise ValueError("joint names must be unique")
+    for j, chans in enumerate(bvh.channels):
+        for c in chans:
+            if _CHANNEL_RE.match(c) is None:
+                raise ValueError(f"unknown channel {c!r} on joint {bvh.names[j]!r}")
+    n_channels = sum(len(c) for c in bvh.channels)
+    if bvh.motion.ndim != 2 or bvh.motion.shape[1] != n_channels:
+        raise ValueError(f"motion has shape {bvh.motion.shape}, expected (frames, {n_channels})")
+    if not (np.isfinite(bvh.frame_time) and bvh.frame_time > 0):
+        raise ValueError(f"frame time must be positive, got {bvh.frame_time}")
+    if not np.isfinite(bvh.offsets).all():
+        raise ValueError("offsets must be finite")
+
+
+def hierarchy_text(bvh: BVH, precision: int = 6) -> str:
+    """The HIERARCHY block (tab indented, as Blender and MotionBuilder write it)."""
+    _check_layout(bvh)
+    parents = np.asarray(bvh.parents)
+    J = len(bvh.names)
+    children = [[] for _ in range(J)]
+    for j in range(1, J):
+        children[parents[j]].append(j)
+    lines = ["HIERARCHY"]
+
+    def off(v: np.ndarray) -> str:
+        return " ".join(_fmt_float(float(x), precision) for x in v)
+
+    def emit(j: int, depth: int) -> None:
+        tab = "\t" * depth
+        lines.append(f"{tab}{'ROOT' if j == 0 else 'JOINT'} {bvh.names[j]}")
+        lines.append(f"{tab}{{")
+        lines.append(f"{tab}\tOFFSET {off(bvh.offsets[j])}")
+        chans = bvh.channels[j]
+        lines.append(f"{tab}\tCHANNELS {len(chans)}" + "".join(" " + c for c in chans))
+        for c in children[j]:
+            emit(c, depth + 1)
+        if j in bvh.end_sites:
+            lines.append(f"{tab}\tEnd Site")
+            lines.append(f"{tab}\t{{")
+            lines.append(f"{tab}\t\tOFFSET {off(np.asarray(bvh.end_sites[j], dtype=np.float64))}")
+            lines.append(f"{tab}\t}}")
+        lines.append(f"{tab}}}")
+
+    emit(0, 0)
+    return "\n".join(lines) + "\n"
+
+
+def _fmt_float(x: float, precision: int) -> str:
+    s = f"{x:.{precision}f}"
+    # "-0.000000" is legal but noisy; print zero as zero
+    return s[1:] if s.startswith("-") and float(s) == 0.0 else s
+
+
+def write_bvh(path: str | Path, bvh: BVH, precision: int = 6) -> None:
+    """Write `bvh` atomically: tab-indented HIERARCHY, then MOTION with `precision` decimals."""
+    if not 0 <= precision <= 15:
+        raise ValueError(f"precision must be 0..15, got {precision}")
+    header = hierarchy_text(bvh, precision)
+    motion_head = f"MOTION\nFrames: {bvh.n_frames}\nFrame Time: {_format_frame_time(bvh.frame_time)}\n"
+    body = format_values(bvh.motion, precision)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(header.encode("utf-8"))
+            f.write(motion_head.encode("ascii"))
+            f.write(body)
+
+
+# ----------------------------------------------------------------------------------- local quaternions
+
+
+def _rotation_layout(channels: list[list[str]]) -> list[tuple[str, list[int]]]:
+    """Per joint: its Euler order (rotation axes as written, '' if none) and their motion columns."""
+    out = []
+    start = 0
+    for chans in channels:
+        order = ""
+        cols = []
+        for k, c in enumerate(chans):
+            if c[1:] == "rotation":
+                order += c[0]
+                cols.append(start + k)
+        out.append((order, cols))
+        start += len(chans)
+    return out
+
+
+def _euler_to_quats(bvh: BVH) -> np.ndarray:
+    """(F, J, 4) w-first local rotations from the rotation channels, one scipy call per Euler order."""
+    F, J = bvh.n_frames, len(bvh.names)
+    quats = np.zeros((F, J, 4))
+    quats[..., 0] = 1.0
+    layout = _rotation_layout(bvh.channels)
+    groups: dict[str, list[int]] = {}
+    for j, (order, _) in enumerate(layout):
+        if order:
+            groups.setdefault(order, []).append(j)
+    for order, joints in groups.items():
+        cols = np.array([layout[j][1] for j in joints])  # (Jg, k)
+        angles = bvh.motion[:, cols]  # (F, Jg, k)
+        q = Rotation.from_euler(order, angles.reshape(-1, len(order)), degrees=True).as_quat(scalar_first=True)
+        quats[:, joints] = q.reshape(F, len(joints), 4)
+    return quats
+
+
+def bvh_to_local(bvh: BVH) -> tuple[np.ndarray, np.ndarray]:
+    """Local joint rotations (F, J, 4) w-first and local positions (F, J, 3) (OFFSET unless channelled)."""
+    F = bvh.n_frames
+    quats = _euler_to_quats(bvh)
+    positions = np.broadcast_to(np.asarray(bvh.offsets, dtype=np.float64), (F, len(bvh.names), 3)).copy()
+    start = 0
+    for j, chans in enumerate(bvh.channels):
+        for k, c in enumerate(chans):
+            if c[1:] == "position":
+                positions[:, j, "XYZ".index(c[0])] = bvh.motion[:, start + k]
+        start += len(chans)
+    return quats, positions
+
+
+def _check_order(order: str) -> str:
+    up = order.upper()
+    if len(up) != 3 or sorted(up) != ["X", "Y", "Z"]:
+        raise ValueError(f"Euler order must be a permutation of XYZ, got {order!r}")
+    return up
+
+
+def _quats_to_euler(quats: np.ndarray, order: str) -> np.ndarray:
+    """(..., 4) w-first -> (..., 3) intrinsic Euler degrees in `order`."""
+    shape = quats.shape[:-1]
+    with warnings.catch_warnings():
+        # at gimbal lock scipy picks one of the equivalent angle sets; it is still the same rotation
+        warnings.filterwarnings("ignore", message="Gimbal lock detected")
+        e = Rotation.from_quat(quats.reshape(-1, 4), scalar_first=True).as_euler(order, degrees=True)
+    return e.reshape(*shape, 3)
+
+
+def local_to_bvh(
+    names: Sequence[str],
+    parents: np.ndarray,
+    offsets: np.ndarray,
+    quats: np.ndarray,
+    positions: np.ndarray,
+    frame_time: float,
+    *,
+    order: str = "ZYX",
+    position_joints: Sequence[int] = (0,),
+    end_sites: dict[int, np.ndarray] | None = None,
+) -> BVH:
+    """Build a BVH from local rotations/positions: XYZ position channels on `position_joints`, Euler `order` on all."""
+    order = _check_order(order)
+    quats = np.asarray(quats, dtype=np.float64)
+    positions = np.asarray(positions, dtype=np.float64)
+    J = len(names)
+    if quats.ndim != 3 or quats.shape[1:] != (J, 4):
+        raise ValueError(f"quats must be (F, {J}, 4), got {quats.shape}")
+    F = quats.shape[0]
+    if positions.shape != (F, J, 3):
+        raise ValueError(f"positions must be ({F}, {J}, 3), got {positions.shape}")
+    pos_set = {int(j) for j in position_joints}
+    rot_names = [f"{a}rotation" for a in order]
+    channels = [(["Xposition", "Yposition", "Zposition"] if j in pos_set else []) + rot_names for j in range(J)]
+    euler = _quats_to_euler(quats, order)  # (F, J, 3)
+    blocks = []
+    for j in range(J):
+        if j in pos_set:
+            blocks.append(positions[:, j])
+        blocks.append(euler[:, j])
+    motion = np.concatenate(blocks, axis=1) if blocks else np.zeros((F, 0))
+    return BVH(
+        names=list(names),
+        parents=np.asarray(parents, dtype=np.int64).copy(),
+        offsets=np.asarray(offsets, dtype=np.float64).reshape(J, 3).copy(),
+        channels=channels,
+        end_sites={int(k): np.asarray(v, dtype=np.float64).copy() for k, v in (end_sites or {}).items()},
+        frame_time=float(frame_time),
+        motion=motion,
+    )
+
+
+# --------------------------------------------------------------------------------------- resampling
+
+
+def _unroll(quats: np.ndarray) -> np.ndarray:
+    """Flip signs along axis 0 so consecutive quaternions have a non-negative dot product."""
+    if quats.shape[0] < 2:
+        return quats.copy()
+    dots = np.sum(quats[1:] * quats[:-1], axis=-1)
+    flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
+    out = quats.copy()
+    out[1:] *= flips[..., None]
+    return out
+
+
+def _slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Slerp between unit quaternions a and b (same hemisphere) at t in [0, 1], broadcasting t over (..., 1)."""
+    dot = np.clip(np.sum(a * b, axis=-1, keepdims=True), -1.0, 1.0)
+    theta = np.arccos(dot)
+    sin = np.sin(theta)
+    small = sin < 1e-8
+    safe = np.where(small, 1.0, sin)
+    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(small, t, np.sin(t * theta) / safe)
+    q = wa * a + wb * b
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def source_rate(frame_time: float) -> float:
+    """Frame rate of a file, snapped to the integer it was printed from (.0083333 -> 120)."""
+    fps = 1.0 / frame_time
+    nearest = round(fps)
+    return float(nearest) if nearest > 0 and abs(fps - nearest) <= _RATE_SNAP_REL * nearest else fps
+
+
+def resample_times(n_frames: int, src_fps: float, fps: float) -> np.ndarray:
+    """Source-frame coordinates of the output frames: k * src_fps / fps for k = 0 .. floor((F-1) * fps / src_fps)."""
+    if n_frames == 0:
+        return np.zeros(0)
+    ratio = src_fps / fps
+    n_out = int(np.floor((n_frames - 1) / ratio + 1e-9)) + 1
+    return np.minimum(np.arange(n_out) * ratio, n_frames - 1)
+
+
+def resample(bvh: BVH, fps: float) -> BVH:
+    """Resample to `fps`: output frame k is at time k/fps, for every such time within the take.
+
+    The take's duration (F-1) * frame_time is kept (the output has floor(duration * fps) + 1 frames, the
+    last one at or before the source's last frame). Rotations are slerped on sign-continuous quaternions
+    and re-expressed in each joint's own Euler order; positions and joints with fewer than three rotation
+    channels are interpolated linearly. The source rate is snapped to an integer when the frame time was
+    printed short (see `source_rate`).
+    """
+    if not (np.isfinite(fps) and fps > 0):
+        raise UserError(f"frame rate must be positive, got {fps}")
+    src_fps = source_rate(bvh.frame_time)
+    s = resample_times(bvh.n_frames, src_fps, fps)
+    F = bvh.n_frames
+    if F < 2:
+        motion = bvh.motion[: len(s)].copy()
+    else:
+        i0 = np.minimum(np.floor(s).astype(np.int64), F - 2)
+        t = (s - i0)[:, None]
+        m = bvh.motion
+        motion = m[i0] * (1.0 - t) + m[i0 + 1] * t
+        layout = _rotation_layout(bvh.channels)
+        full = [j for j, (order, _) in enumerate(layout) if len(order) == 3]
+        if full:
+            quats = _unroll(_euler_to_quats(bvh)[:, full])
+            q = _slerp(quats[i0], quats[i0 + 1], t[:, :, None])
+            for order in {layout[j][0] for j in full}:
+                sel = [k for k, j in enumerate(full) if layout[j][0] == order]
+                cols = np.array([layout[full[k]][1] for k in sel])
+                motion[:, cols] = _quats_to_euler(q[:, sel], order)
+    return BVH(
+        names=list(bvh.names),
+        parents=bvh.parents.copy(),
+        offsets=bvh.offsets.copy(),
+        channels=[list(c) for c in bvh.channels],
+        end_sites={k: v.copy() for k, v in bvh.end_sites.items()},
+        frame_time=1.0 / fps,
+        motion=motion,
+    )
+
+
+# ---------------------------------------------------------------------------------------- benchmark
+
+
+def synthetic_bvh(n_joints: int = 75, n_frames: int = 10_000, seed: int = 0, fps: float = 60.0) -> BVH:
+    """A random tree skeleton in the ZEGGS channel layout with smooth random motion (for benchmarks and tests)."""
+    rng = np.random.default_rng(seed)
+    parents = np.full(n_joints, -1, dtype=np.int64)
+    for j in range(1, n_joints):
+        parents[j] = rng.integers(max(0, j - 4), j)
+    # make the order depth-first: reorder by a DFS over the random tree
+    children = [[] for _ in range(n_joints)]
+    for j in range(1, n_joints):
+        children[parents[j]].append(j)
+    order, stack = [], [0]
+    while stack:
+        j = stack.pop()
+        order.append(j)
+        stack.extend(reversed(children[j]))
+    new_index = np.empty(n_joints, dtype=np.int64)
+    new_index[order] = np.arange(n_joints)
+    parents = np.array([-1] + [new_index[parents[j]] for j in order[1:]], dtype=np.int64)
+    offsets = rng.normal(0.0, 10.0, (n_joints, 3))
+    t = np.arange(n_frames)[:, None] / fps
+    freq = rng.uniform(0.1, 2.0, (1, n_joints * 3))
+    phase = rng.uniform(0, 2 * np.pi, (1, n_joints * 3))
+    euler = 60.0 * np.sin(2 * np.pi * freq * t + phase)
+    root = np.cumsum(rng.normal(0, 0.5, (n_frames, 3)), axis=0) + [0.0, 90.0, 0.0]
+    channels = [["Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"]] + [
+        ["Zrotation", "Yrotation", "Xrotation"] for _ in range(n_joints - 1)
+    ]
+    motion = np.concatenate([root, euler], axis=1)
+    leaves = [j for j in range(n_joints) if not children[order[j]]]
+    end_sites = {j: rng.normal(0.0, 5.0, 3) for j in leaves}
+    return BVH([f"Joint{j}" for j in range(n_joints)], parents, offsets, channels, end_sites, 1.0 / fps, motion)
+
+
+def benchmark_io(n_joints: int = 75, n_frames: int = 10_000, repeats: int = 5, seed: int = 0) -> dict[str, float]:
+    """Median wall-clock seconds of write_bvh and read_bvh on a synthetic file: {'bvh_write_s', 'bvh_read_s'}."""
+    bvh = synthetic_bvh(n_joints, n_frames, seed)
+    writes, reads = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.bvh"
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            write_bvh(path, bvh)
+            t1 = time.perf_counter()
+            read_bvh(path)
+            t2 = time.perf_counter()
+            writes.append(t1 - t0)
+            reads.append(t2 - t1)
+    return {"bvh_read_s": statistics.median(reads), "bvh_write_s": statistics.median(writes)}
+
+
+# ---------------------------------------------------------------------------------------------- CLI
+
+
+@entry_point
+def main(argv: Sequence[str] | None = None) -> None:
+    """Read a BVH, optionally resample it to --fps, and write it back."""
+    parser = argparse.ArgumentParser(prog="python -m pipeline.motion.bvh", description=main.__doc__)
+    parser.add_argument("input", type=Path, help="BVH file to read")
+    parser.add_argument("output", type=Path, help="BVH file to write")
+    parser.add_argument("--fps", type=float, default=None, help="resample to this frame rate")
+    parser.add_argument("--precision", type=int, default=6, help="decimals of the channel values (default 6)")
+    args = parser.parse_args(argv)
+    if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
+        raise UserError(f"--fps must be a positive number, got {args.fps}")
+    if not 0 <= args.precision <= 15:
+        raise UserError(f"--precision must be 0..15, got {args.precision}")
+    bvh = read_bvh(args.input)
+    log.info("read %s: %d joints, %d frames at %.3f fps", args.input, len(bvh.names), bvh.n_frames, bvh.fps)
+    if args.fps is not None:
+        bvh = resample(bvh, args.fps)
+        log.info("resampled to %d frames at %g fps", bvh.n_frames, args.fps)
+    write_bvh(args.output, bvh, args.precision)
+    log.info("wrote %s", args.output)
+
+
+if __name__ == "__main__":
+    main()
