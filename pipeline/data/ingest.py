@@ -468,16 +468,23 @@ def _tolerance(data: Mapping[str, Any], key: str, fallback: float) -> float:
     return value
 
 
+def extract_if_needed(data: Mapping[str, Any]) -> Path:
+    """Extract `data.zip`'s clean/ folder into `data.raw_dir` unless already there; the raw folder."""
+    raw_dir = Path(data["raw_dir"])
+    if not data.get("zip"):
+        return raw_dir
+    if raw_dir.is_dir() and any(raw_dir.iterdir()):
+        # extraction is atomic, so an existing folder is a complete earlier extraction
+        log.info("%s already holds the extracted clean/ folder: not extracting %s again", raw_dir, data["zip"])
+    else:
+        extract_clean(data["zip"], raw_dir)
+    return raw_dir
+
+
 def run(cfg: Mapping[str, Any]) -> pd.DataFrame:
     """Extract the archive if asked, validate the raw folder, write the manifest; the manifest table."""
     data = cfg["data"]
-    raw_dir = Path(data["raw_dir"])
-    if data.get("zip"):
-        if raw_dir.is_dir() and any(raw_dir.iterdir()):
-            # extraction is atomic, so an existing folder is a complete earlier extraction
-            log.info("%s already holds the extracted clean/ folder: not extracting %s again", raw_dir, data["zip"])
-        else:
-            extract_clean(data["zip"], raw_dir)
+    raw_dir = extract_if_needed(data)
     table = build_manifest(raw_dir, data["info_csv"], list(data["styles"]), float(data["fps"]),
                            _tolerance(data, "max_audio_shortfall_s", _FALLBACK_SHORTFALL_S),
                            _tolerance(data, "max_offset_diff_cm", _FALLBACK_OFFSET_DIFF_CM))
@@ -491,11 +498,22 @@ def run(cfg: Mapping[str, Any]) -> pd.DataFrame:
 
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.data.ingest [key=value ...]`: the DVC `ingest` stage."""
+    """`python -m pipeline.data.ingest [--extract-only] [key=value ...]`: the DVC `ingest` stage.
+
+    `--extract-only` only extracts `data.zip` into `data.raw_dir` (for a DVC stage of its own, since
+    the ingest stage depends on the raw folder).
+    """
     from omegaconf import OmegaConf
 
-    cfg = load_params(sys.argv[1:] if argv is None else argv)
-    run(OmegaConf.to_container(cfg, resolve=True))  # type: ignore[arg-type]
+    args = list(sys.argv[1:] if argv is None else argv)
+    extract_only = "--extract-only" in args
+    cfg = OmegaConf.to_container(load_params([a for a in args if a != "--extract-only"]), resolve=True)
+    if extract_only:
+        if not cfg["data"].get("zip"):  # type: ignore[index, union-attr]
+            raise UserError("--extract-only needs data.zip=PATH/Zeggs_data.zip")
+        extract_if_needed(cfg["data"])  # type: ignore[index, arg-type]
+        return
+    run(cfg)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

@@ -308,3 +308,17 @@ def test_archive_without_clean_folder(tmp_path: Path) -> None:
     archive = _split_zip(tmp_path / "src", tmp_path / "download")
     with pytest.raises(UserError, match="no clean/ folder"):
         ingest.extract_clean(archive, tmp_path / "raw")
+
+
+@needs_zip
+def test_extract_only_cli(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    clean, info = make_corpus(src / "Zeggs_data")
+    archive = _split_zip(src, tmp_path / "download")
+    raw = tmp_path / "raw" / "clean"
+    result = _run_cli(tmp_path, "--extract-only", f"data.zip={archive}", f"data.raw_dir={raw}")
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in raw.iterdir()) == sorted(p.name for p in clean.iterdir())
+    assert not (tmp_path / "data").exists()  # no manifest: extraction only
+    result = _run_cli(tmp_path, "--extract-only", f"data.raw_dir={raw}")
+    assert result.returncode == 2 and "needs data.zip" in result.stderr
