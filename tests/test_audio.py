@@ -168,3 +168,28 @@ def test_unreadable_audio_raises_a_user_error_naming_the_file(tmp_path: Path) ->
         with pytest.raises(UserError, match=words) as info:
             audio.file_features(path, CFG)
         assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_features_match_a_plain_numpy_reference(realdata_dir: Path) -> None:
+    """Independent reference: explicit framing + rfft, pyloudnorm's own normaliser, np.interp per band."""
+    import librosa
+    from scipy.signal import windows
+
+    x = audio.load_audio(realdata_dir / "speech" / "ljspeech" / "LJ001-0013.wav", SR)
+    y = pyloudnorm.normalize.loudness(x.astype(np.float64), pyloudnorm.Meter(SR).integrated_loudness(
+        x.astype(np.float64)), float(CFG.loudness_lufs))
+    n_fft, hop = int(CFG.n_fft), int(CFG.hop_length)
+    padded = np.pad(y, n_fft // 2, mode="reflect")
+    n_stft = 1 + (padded.size - n_fft) // hop
+    frames = np.lib.stride_tricks.sliding_window_view(padded, n_fft)[::hop][:n_stft]
+    mag = np.abs(np.fft.rfft(frames * windows.hann(n_fft, sym=True), axis=1)) / n_fft
+    basis = librosa.filters.mel(sr=SR, n_fft=n_fft, n_mels=N_MELS, fmin=float(CFG.fmin), fmax=float(CFG.fmax),
+                                htk=False, norm="slaney", dtype=np.float64)
+    db = 20 * np.log10(np.maximum(mag @ basis.T, float(CFG.min_amplitude)))
+    s = (db + float(CFG.db_range)) / float(CFG.db_range)
+    ref80 = np.concatenate([s * NEPER, np.linalg.norm(10 ** (s / 20), axis=1, keepdims=True)], axis=1)
+    n = int((n_stft - 1) * 60 / 80)  # motion frames inside the STFT frames' span
+    pos = np.arange(n) * 80 / 60
+    ref = np.stack([np.interp(pos, np.arange(n_stft), ref80[:, k]) for k in range(N_MELS + 1)], axis=1)
+    ours = audio.speech_features(x, SR, CFG, n_frames=n, fps=60)
+    np.testing.assert_allclose(ours, ref, atol=2e-5)
