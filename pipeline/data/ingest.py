@@ -76,7 +76,7 @@ def read_info(info_csv: str | Path, styles: Sequence[str]) -> list[InfoRow]:
     if not info_csv.is_file():
         raise UserError("info.csv not found", info_csv)
     try:
-        table = pd.read_csv(info_csv, dtype=str, keep_default_na=False, skipinitialspace=True)
+        table = pd.read_csv(info_csv, dtype=str, keep_default_na=False, skipinitialspace=True, encoding="utf-8-sig")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise UserError(f"cannot parse CSV ({str(err).splitlines()[0]})", info_csv) from None
     table.columns = [str(c).strip() for c in table.columns]
