@@ -93,13 +93,22 @@ class PCA:
     components: np.ndarray  # (k, D), orthonormal rows
 
 
-def pca_fit(x: np.ndarray, n_components: int) -> PCA:
-    """Principal axes of (N, D) features (eigenvectors of the covariance, largest first)."""
-    x = np.asarray(x, dtype=np.float64)
-    mean = x.mean(axis=0)
-    xc = x - mean
-    w, v = linalg.eigh(xc.T @ xc)
-    k = min(n_components, x.shape[1])
+def pca_fit(x: np.ndarray | Sequence[np.ndarray], n_components: int) -> PCA:
+    """Principal axes (largest first) of (N, D) features, or of a list of such blocks pooled.
+
+    Blocks are accumulated as sums and scatter matrices, so a large corpus is never held as one float64 copy.
+    """
+    blocks = [x] if isinstance(x, np.ndarray) else list(x)
+    n, total, scatter = 0, 0.0, 0.0
+    for b in blocks:
+        b = np.asarray(b, dtype=np.float64)
+        n += b.shape[0]
+        total = total + b.sum(axis=0)
+        scatter = scatter + b.T @ b
+    mean = total / n
+    cov = scatter - n * np.outer(mean, mean)
+    _, v = linalg.eigh((cov + cov.T) / 2)
+    k = min(n_components, v.shape[1])
     return PCA(mean=mean, components=v[:, ::-1][:, :k].T.copy())
 
 
@@ -129,8 +138,7 @@ def fd_raw(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], mea
     Each frame is projected on the reference's first `frame_components` principal axes (plus the residual
     norm) so that a window of `length` frames stays small enough for a covariance estimate.
     """
-    ref_frames = normalise(np.concatenate(list(reference), axis=0), mean, std)
-    pca = pca_fit(ref_frames, frame_components)
+    pca = pca_fit([normalise(c, mean, std) for c in reference], frame_components)
     a = raw_window_features(generated, mean, std, pca, length, stride)
     b = raw_window_features(reference, mean, std, pca, length, stride)
     if a.shape[0] < 2 or b.shape[0] < 2:
@@ -286,7 +294,8 @@ def hellinger(p: np.ndarray, q: np.ndarray) -> float:
     p = np.asarray(p, dtype=np.float64)
     q = np.asarray(q, dtype=np.float64)
     p, q = p / p.sum(), q / q.sum()
-    return float(np.sqrt(max(0.0, 1.0 - np.sum(np.sqrt(p * q)))))
+    # The equivalent form |sqrt p - sqrt q| / sqrt 2 has no cancellation: exactly 0 for equal histograms.
+    return float(min(1.0, np.linalg.norm(np.sqrt(p) - np.sqrt(q)) / np.sqrt(2.0)))
 
 
 def hellinger_samples(a: np.ndarray, b: np.ndarray, n_bins: int = 50) -> float:
@@ -300,6 +309,18 @@ def hellinger_by_part(generated: np.ndarray, reference: np.ndarray, parts: Mappi
                       n_bins: int = 50) -> dict[str, float]:
     """Hellinger distance per body part between per-joint values (F1, J) and (F2, J), pooled over the part's joints."""
     return {p: hellinger_samples(generated[:, idx], reference[:, idx], n_bins) for p, idx in parts.items()}
+
+
+def hellinger_motion(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], names: Sequence[str],
+                     dt: float, parents: Sequence[int] | None = None, n_bins: int = 50) -> dict[str, dict[str, float]]:
+    """Hellinger distances of joint speed and acceleration histograms per body part, clips (F, J, 3) pooled."""
+    parts = body_parts(names, parents)
+    out = {}
+    for key, fn in (("speed", joint_speed), ("accel", joint_accel)):
+        gen = np.concatenate([fn(p, dt) for p in generated], axis=0)
+        ref = np.concatenate([fn(p, dt) for p in reference], axis=0)
+        out[key] = hellinger_by_part(gen, ref, parts, n_bins)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -335,6 +356,14 @@ def beat_align_score(motion_beats: np.ndarray, audio_beats: np.ndarray, sigma: f
         return float("nan")
     d2 = np.min((m[:, None] - a[None, :]) ** 2, axis=1)
     return float(np.mean(np.exp(-d2 / (2.0 * sigma**2))))
+
+
+def beat_align_clip(pos: np.ndarray, names: Sequence[str], wave: np.ndarray, sr: int, fps: float,
+                    parents: Sequence[int] | None = None, sigma: float = 3.0, smooth: float = 5.0,
+                    hop_s: float = 0.01) -> float:
+    """Beat alignment of one clip's motion (F, J, 3) with a waveform (its own, or another for a baseline)."""
+    beats = motion_beat_frames(pos, upper_body_joints(names, parents), 1.0 / fps, smooth)
+    return beat_align_score(beats, audio_onset_frames(wave, sr, fps, hop_s), sigma)
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -236,8 +236,9 @@ def render(bvhs: Sequence[str | Path], out: str | Path, wav: str | Path | None =
         raise UserError("GIF output must end in .gif", gif)
     if labels is not None and len(labels) != len(bvhs):
         raise UserError(f"{len(labels)} labels for {len(bvhs)} clips")
-    if fps <= 0 or height < 64:
-        raise UserError(f"need fps > 0 and height >= 64, got fps={fps}, height={height}")
+    if fps <= 0 or height < 64 or (seconds is not None and seconds <= 0):
+        raise UserError(f"need fps > 0, seconds > 0 and height >= 64, got fps={fps}, seconds={seconds}, "
+                        f"height={height}")
     if wav is None and auto_wav and Path(bvhs[0]).with_suffix(".wav").is_file():
         wav = Path(bvhs[0]).with_suffix(".wav")
     if wav is not None:

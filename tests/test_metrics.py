@@ -298,3 +298,47 @@ def test_pearson() -> None:
     a, b = rng.normal(size=50), rng.normal(size=50)
     assert M.pearson(a, b) == pytest.approx(np.corrcoef(a, b)[0, 1])
     assert math.isnan(M.pearson(x, np.ones(10)))
+
+
+def test_pca_fit_pooled_blocks_equal_one_block() -> None:
+    rng = np.random.default_rng(10)
+    x = rng.normal(size=(300, 5)) @ rng.normal(size=(5, 5))
+    a, b = M.pca_fit(x, 3), M.pca_fit([x[:100], x[100:]], 3)
+    np.testing.assert_allclose(a.mean, b.mean, atol=1e-12)
+    np.testing.assert_allclose(np.abs(a.components @ b.components.T), np.eye(3), atol=1e-8)  # same axes up to sign
+    var = np.var((x - a.mean) @ a.components.T, axis=0)
+    assert np.all(np.diff(var) <= 0)  # largest first
+
+
+def test_hellinger_motion_per_part() -> None:
+    rng = np.random.default_rng(11)
+    clips = [rng.normal(size=(200, len(ZEGGS_LIKE), 3)).cumsum(axis=0) for _ in range(2)]
+    same = M.hellinger_motion(clips, clips, ZEGGS_LIKE, DT, n_bins=20)
+    assert set(same) == {"speed", "accel"} and set(same["speed"]) == set(M.BODY_PARTS)
+    assert all(v == pytest.approx(0.0, abs=1e-12) for d in same.values() for v in d.values())
+    legs = M.body_parts(ZEGGS_LIKE)["legs"]
+    fast = [c.copy() for c in clips]
+    for c in fast:
+        c[:, legs] *= 50.0  # legs move 50 times faster: their histograms no longer overlap
+    d = M.hellinger_motion(fast, clips, ZEGGS_LIKE, DT, n_bins=20)
+    assert d["speed"]["legs"] > 0.9 and d["accel"]["legs"] > 0.9
+    assert d["speed"]["arms"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_beat_align_clip_end_to_end_against_mismatched_audio() -> None:
+    sr, fps, n = 16000, 60.0, 480
+    f = np.arange(n)
+    pos = np.zeros((n, len(ZEGGS_LIKE), 3))
+    pos[..., 0] = 10.0 * np.sin(2 * np.pi * f / 60.0)[:, None]  # speed minima at 15, 45, 75, ...
+
+    def clicks(frames: np.ndarray) -> np.ndarray:
+        wave = np.zeros(int(sr * n / fps), dtype=np.float32)
+        rng = np.random.default_rng(12)
+        for cf in frames:
+            s = int(cf / fps * sr)
+            wave[s:s + 400] += rng.normal(size=400).astype(np.float32) * np.exp(-np.arange(400) / 80.0)
+        return wave
+
+    on = M.beat_align_clip(pos, ZEGGS_LIKE, clicks(np.arange(15, n - 10, 30)), sr, fps, sigma=3.0, smooth=2.0)
+    off = M.beat_align_clip(pos, ZEGGS_LIKE, clicks(np.arange(30, n - 10, 30)), sr, fps, sigma=3.0, smooth=2.0)
+    assert on > 0.85 and off < 0.05
