@@ -72,9 +72,9 @@ def take_clips(row: Mapping[str, Any], cfg: Mapping[str, Any]) -> list[Clip]:
         else:
             import librosa
 
-            # Playing a take faster by 1/ratio: motion resampled as if captured at fps/ratio,
+            # A copy `ratio` times as long: motion resampled to fps * ratio and played back at fps,
             # audio resampled the same way (pitch shifts with it, as in the authors' augmentation).
-            b = bvh_mod.resample(bvh, fps / ratio)
+            b = bvh_mod.resample(bvh, fps * ratio)
             b.frame_time = 1.0 / fps
             w = librosa.resample(wave, orig_sr=sr, target_sr=int(round(sr * ratio)), res_type="soxr_hq")
         quats, positions = bvh_mod.bvh_to_local(b)
@@ -96,11 +96,15 @@ def _worker(args: tuple[dict[str, Any], dict[str, Any]]) -> list[Clip]:
     return take_clips(row, cfg)
 
 
-def block_std(x: np.ndarray, mean: np.ndarray, slices: Mapping[str, slice]) -> np.ndarray:
-    """One standard deviation per feature block (about the per-dimension means), broadcast to every dim."""
+def block_std(x: np.ndarray, slices: Mapping[str, slice]) -> np.ndarray:
+    """One standard deviation per feature block, over all of the block's values, broadcast to every dim.
+
+    Centred on the block's overall mean, not per dimension: that is how the authors' released
+    statistics are made (their lpos std equals the spread of the bone offsets themselves).
+    """
     std = np.empty(x.shape[1])
     for sl in slices.values():
-        std[sl] = np.sqrt(np.mean(np.square(x[:, sl] - mean[sl])))
+        std[sl] = x[:, sl].std()
     return std
 
 
@@ -119,18 +123,18 @@ def compute_stats(
 
     Input: per-dimension mean, one std per block. Output (pose state y): per-dimension mean and std,
     constant dimensions (std below `eps`) get std 1 so that normalising them is a no-op. Audio:
-    per-dimension mean and one std over all bins, as in the authors' statistics.
+    per-dimension mean and one std over all values of all bins, as in the authors' statistics.
     """
     if not mask.any():
         raise UserError("no training frames to compute normalisation statistics from")
     x = anim[mask].astype(np.float64)
     in_mean = x.mean(axis=0)
-    in_std = block_std(x, in_mean, block_slices(num_joints))
+    in_std = block_std(x, block_slices(num_joints))
     y = x[:, : output_dim(num_joints)]
     out_std = y.std(axis=0)
     a = audio[mask].astype(np.float64)
     a_mean = a.mean(axis=0)
-    a_std = np.full(a.shape[1], np.sqrt(np.mean(np.square(a - a_mean))))
+    a_std = np.full(a.shape[1], a.std())
     return {
         "anim_input_mean": in_mean.astype(np.float32),
         "anim_input_std": np.where(in_std < eps, 1.0, in_std).astype(np.float32),

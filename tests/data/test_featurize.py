@@ -1,0 +1,121 @@
+"""The features stage on a tiny hand-made corpus: layout, mirroring, train-only statistics, decoding."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import soundfile as sf
+
+from pipeline.config import compose
+from pipeline.data import featurize
+from pipeline.motion import rotations as R
+from pipeline.motion.bvh import bvh_to_local, local_to_bvh, read_bvh, write_bvh
+from pipeline.motion.features import block_slices, decode
+from pipeline.motion.kinematics import fk
+from pipeline.motion.mirror import mirror
+from omegaconf import OmegaConf
+
+NAMES = ["Hips", "Spine", "Spine1", "Spine2", "Neck", "Head", "LeftArm", "LeftHand", "RightArm", "RightHand"]
+PARENTS = np.array([-1, 0, 1, 2, 3, 4, 3, 6, 3, 8])
+OFFSETS = np.array([[0, 100, 0], [0, 10, 0], [0, 10, 0], [0, 10, 0], [0, 15, 0], [0, 10, 2],
+                    [15, 5, 0], [25, 0, 0], [-15, 5, 0], [-26, 0, 0]], dtype=float)
+
+
+def write_take(folder, take: str, seconds: float, seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    frames = int(seconds * 60)
+    t = np.arange(frames)[:, None, None] / 60.0
+    euler = 20 * np.sin(2 * np.pi * rng.uniform(0.2, 1.0, (1, len(NAMES), 3)) * t + rng.uniform(0, 6, (1, len(NAMES), 3)))
+    quats = R.quat_from_euler(euler, "ZYX")
+    pos = np.broadcast_to(OFFSETS, (frames, len(NAMES), 3)).copy()
+    pos[:, 0, 0] += 5 * np.sin(t[:, 0, 0])
+    write_bvh(folder / f"{take}.bvh", local_to_bvh(NAMES, PARENTS, OFFSETS, quats, pos, 1 / 60))
+    sr = 48000
+    wave = 0.1 * rng.standard_normal(int(seconds * sr)) * (np.sin(np.linspace(0, 20, int(seconds * sr))) > 0)
+    sf.write(folder / f"{take}.wav", wave, sr, subtype="PCM_16")
+    style = take.split("_")[1]
+    return {"take": take, "style": style, "bvh": str(folder / f"{take}.bvh"), "wav": str(folder / f"{take}.wav"),
+            "frames": frames, "seconds": seconds, "split": "train"}
+
+
+@pytest.fixture()
+def corpus(tmp_path):
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    rows = [write_take(raw, "001_Happy_0_x_1_0", 3.0, 0), write_take(raw, "002_Happy_1_x_1_0", 2.0, 1),
+            write_take(raw, "003_Speech_0_x_1_0", 2.5, 2)]
+    rows[1]["split"] = "heldout"
+    manifest = tmp_path / "manifest.csv"
+    pd.DataFrame(rows).to_csv(manifest, index=False)
+    cfg = OmegaConf.to_container(compose(["features.workers=1"]), resolve=True)
+    cfg["features"]["stats_trim"] = 2
+    return cfg, manifest, tmp_path / "features"
+
+
+def test_layout_and_mirrored_clips(corpus) -> None:
+    cfg, manifest, out = corpus
+    table = featurize.build(cfg, manifest, out)
+    assert len(table) == 6 and table["mirror"].sum() == 3
+    assert table.loc[1, "clip"] == "001_Happy_0_mirror_x_1_0"
+    anim = np.load(out / "anim.npy")
+    speech = np.load(out / "audio.npy")
+    J = len(NAMES)
+    assert anim.shape == (table["stop"].iloc[-1], 6 + 15 * J + 3) and anim.dtype == np.float32
+    assert speech.shape == (len(anim), 81)
+    assert np.all(table["stop"] - table["start"] == np.repeat([180, 120, 150], 2))
+    skel = json.loads((out / "skeleton.json").read_text())
+    assert skel["names"] == NAMES and skel["parents"] == PARENTS.tolist()
+    # A mirrored clip hears the same speech as its original.
+    np.testing.assert_array_equal(speech[0:180], speech[180:360])
+
+
+def test_clips_decode_to_their_takes(corpus) -> None:
+    cfg, manifest, out = corpus
+    table = featurize.build(cfg, manifest, out)
+    anim, rp, rr = (np.load(out / f) for f in ("anim.npy", "root_pos.npy", "root_rot.npy"))
+    quats, pos = bvh_to_local(read_bvh(pd.read_csv(manifest)["bvh"][0]))
+    for row, (q_ref, p_ref) in zip(table.iloc[:2].itertuples(), [(quats, pos), mirror(quats, pos, NAMES)]):
+        sl = slice(row.start, row.stop)
+        q, p = decode(anim[sl].astype(np.float64), len(NAMES), rp[sl].astype(np.float64), rr[sl].astype(np.float64))
+        _, g = fk(q, p, PARENTS)
+        _, g_ref = fk(q_ref, p_ref, PARENTS)
+        assert np.abs(g - g_ref).max() < 0.01  # float32 storage keeps 0.1 mm
+
+
+def test_statistics_use_training_frames_only(corpus) -> None:
+    cfg, manifest, out = corpus
+    table = featurize.build(cfg, manifest, out)
+    stats = dict(np.load(out / "stats.npz"))
+    anim = np.load(out / "anim.npy")
+    train = np.zeros(len(anim), bool)
+    for r in table[table["split"] == "train"].itertuples():
+        train[r.start + 2: r.stop - 2] = True
+    np.testing.assert_allclose(stats["anim_input_mean"], anim[train].mean(0), rtol=1e-4, atol=1e-4)
+    sl = block_slices(len(NAMES))["lpos"]
+    np.testing.assert_allclose(stats["anim_input_std"][sl], anim[train][:, sl].astype(np.float64).std(), rtol=1e-4)
+    assert len(np.unique(stats["anim_input_std"][sl])) == 1
+    assert stats["anim_output_std"].shape == (6 + 15 * len(NAMES),)
+    assert np.all(stats["anim_output_std"] > 0)  # constant dimensions are guarded
+
+
+def test_speed_augmentation_adds_shorter_copies(corpus) -> None:
+    cfg, manifest, out = corpus
+    cfg["features"]["speed_ratios"] = [0.9]
+    table = featurize.build(cfg, manifest, out)
+    fast = table[table["speed"] == 0.9]
+    slow = table[table["speed"] == 1.0]
+    assert len(fast) == len(slow) == 6
+    ratio = (fast["stop"] - fast["start"]).to_numpy() / (slow["stop"] - slow["start"]).to_numpy()
+    np.testing.assert_allclose(ratio, 0.9, atol=0.02)
+
+
+def test_missing_manifest_is_a_one_line_error(tmp_path) -> None:
+    (tmp_path / "params.yaml").write_text(OmegaConf.to_yaml(compose()))
+    out = subprocess.run([sys.executable, "-m", "pipeline.data.featurize"], cwd=tmp_path, capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "manifest" in out.stderr
+    assert not (tmp_path / "data" / "processed" / "features").exists()
