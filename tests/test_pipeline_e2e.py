@@ -1,0 +1,75 @@
+"""The real thing: `dvc repro` of the whole default pipeline in a fresh copy of the repository."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pipeline.config import ROOT
+
+pytestmark = pytest.mark.slow
+
+
+def _tracked_files() -> list[str]:
+    out = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    return [f for f in out.stdout.splitlines() if (ROOT / f).is_file()]
+
+
+@pytest.fixture(scope="module")
+def repro(tmp_path_factory) -> Path:
+    """A copy of the working tree (what a fresh clone holds), with `dvc repro` run in it."""
+    repo = tmp_path_factory.mktemp("clone")
+    for rel in _tracked_files():
+        dest = repo / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, dest)
+    env = {**os.environ, "GIT_AUTHOR_NAME": "ci", "GIT_AUTHOR_EMAIL": "ci@localhost",
+           "GIT_COMMITTER_NAME": "ci", "GIT_COMMITTER_EMAIL": "ci@localhost",
+           # Stage commands say `python -m ...`: make that the interpreter running the tests.
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
+        subprocess.run(cmd, cwd=repo, check=True, env=env)
+    run = subprocess.run([sys.executable, "-m", "dvc", "repro"], cwd=repo, env=env, capture_output=True, text=True)
+    (repo / "repro.log").write_text(run.stdout + run.stderr)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
+    repo.env = env  # type: ignore[attr-defined]
+    return repo
+
+
+def test_every_stage_produced_its_outputs(repro: Path) -> None:
+    assert (repro / "data/raw/synthetic/info.csv").is_file()
+    assert (repro / "data/processed/manifest.csv").is_file()
+    for name in ("anim.npy", "audio.npy", "clips.csv", "stats.npz", "skeleton.json"):
+        assert (repro / "data/processed/features" / name).is_file()
+    stages = (repro / "dvc.yaml").read_text()
+    if "train:" in stages:
+        for variant in ("all", "no_oration"):
+            assert (repro / "models" / variant / "checkpoint.pt").is_file()
+    if "generate:" in stages:
+        for s in ("heldout", "unseen"):
+            assert (repro / "outputs" / s / "manifest.csv").is_file()
+    if "evaluate:" in stages:
+        metrics = json.loads((repro / "reports/metrics.json").read_text())
+        assert {"heldout", "unseen"} <= set(metrics)
+    if "stats:" in stages:
+        assert (repro / "reports/stats/anova.csv").is_file()
+
+
+def test_pipeline_is_up_to_date_after_repro(repro: Path) -> None:
+    out = subprocess.run([sys.executable, "-m", "dvc", "status"], cwd=repro, env=repro.env, capture_output=True,
+                         text=True)
+    assert out.returncode == 0
+    assert "up to date" in out.stdout.lower(), out.stdout
+
+
+def test_metrics_and_plots_show(repro: Path) -> None:
+    for cmd in (["metrics", "show"], ["plots", "show", "-o", str(repro / "plots_html")]):
+        out = subprocess.run([sys.executable, "-m", "dvc", *cmd], cwd=repro, env=repro.env, capture_output=True,
+                             text=True)
+        assert out.returncode == 0, out.stderr
