@@ -344,16 +344,38 @@ def read_bvh(path: str | Path) -> BVH:
 # ----------------------------------------------------------------------------------------------- writing
 
 
-def _lut3() -> np.ndarray:
-    digits = np.arange(1000)
-    return np.stack([48 + digits // 100, 48 + digits // 10 % 10, 48 + digits % 10], axis=1).astype(np.uint8)
+def _lut(pad: bool, tail: int, keep: int = 3) -> np.ndarray:
+    """(1000,) uint32: each 0..999 as 3 digit bytes (leading zeros as 0 bytes unless `pad`) plus a `tail` byte.
+
+    0 bytes are dropped after assembly, so a value's text can sit in fixed 4-byte slots. `keep` < 3 keeps only
+    the first `keep` digits (the last group of a precision that is not a multiple of 3), then the tail byte.
+    """
+    n = np.arange(1000)
+    digits = np.stack([n // 100, n // 10 % 10, n % 10], axis=1)
+    chars = (48 + digits).astype(np.uint8)
+    if not pad:
+        chars[:, 0] = np.where(n >= 100, chars[:, 0], 0)
+        chars[:, 1] = np.where(n >= 10, chars[:, 1], 0)
+    out = np.zeros((1000, 4), dtype=np.uint8)
+    out[:, :keep] = chars[:, :keep]
+    out[:, keep] = tail
+    return out.view(np.uint32).ravel()
 
 
-_LUT3 = _lut3()
+_SPACE, _DOT, _NEWLINE, _MINUS = 32, 46, 10, 45
+_LUT_PAD = _lut(True, 0)
+_LUT_NOPAD = _lut(False, 0)
+_LUT_UNITS = {(pad, tail): _lut(pad, tail) for pad in (False, True) for tail in (_DOT, _SPACE)}
+_LUT_FRAC_LAST = {keep: _lut(True, _SPACE, keep) for keep in (1, 2, 3)}
+_SIGN = np.array([0, _MINUS << 24], dtype="<u4").astype(np.uint32)  # '-' in the slot's last byte
 
 
 def format_values(values: np.ndarray, precision: int = 6) -> bytes:
-    """Rows of numbers as '%.{precision}f' text, space separated, one row per line (vectorised)."""
+    """Rows of numbers as '%.{precision}f' text (but -0 printed as 0), space separated, one row per line.
+
+    Vectorised: every value is laid out in fixed 4-byte slots (sign, groups of three integer digits, groups
+    of three decimals) filled from lookup tables, then the unused 0 bytes are squeezed out in one pass.
+    """
     values = np.asarray(values, dtype=np.float64)
     if values.ndim != 2:
         raise ValueError(f"expected a 2-D array, got shape {values.shape}")
@@ -363,42 +385,44 @@ def format_values(values: np.ndarray, precision: int = 6) -> bytes:
     if not np.isfinite(values).all():
         raise ValueError("cannot write non-finite values to a BVH file")
     scaled = np.rint(values.ravel() * 10.0**precision)
-    if np.abs(scaled).max() >= _FAST_FORMAT_LIMIT or precision > 15:
+    if precision > 15 or np.abs(scaled).max() >= _FAST_FORMAT_LIMIT:
         row = " ".join([f"%.{precision}f"] * n_cols) + "\n"
         text = (row * n_rows) % tuple(values.ravel().tolist())
         return _NEG_ZERO_RE.sub(r"\1", text).encode("ascii")
     ints = scaled.astype(np.int64)
-    neg = ints < 0
     mag = np.abs(ints)
     ipart, fpart = np.divmod(mag, 10**precision)
-    n_int_digits = len(str(int(ipart.max())))
-    # integer part right-aligned in groups of three digits; leading zeros become 0 bytes, dropped below
-    n_groups = -(-n_int_digits // 3)
-    width_int = 3 * n_groups
-    width = 1 + width_int + (1 + precision if precision else 0) + 1
-    out = np.zeros((mag.size, width), dtype=np.uint8)
-    out[:, 0] = np.where(neg, 45, 0)
+    n_int = -(-len(str(int(ipart.max()))) // 3)
+    n_frac = -(-precision // 3)
+    n_slots = 1 + n_int + n_frac
+    # the slot order matches memory order, so the uint32 view reads as text left to right
+    slots = np.empty((mag.size, n_slots), dtype=np.uint32)
+    slots[:, 0] = _SIGN[(ints < 0).view(np.uint8)]
+    units_tail = _DOT if precision else _SPACE
     rest = ipart
-    for g in range(n_groups):
-        rest, group = np.divmod(rest, 1000)
-        col = 1 + width_int - 3 * (g + 1)
-        out[:, col : col + 3] = _LUT3[group]
-    # blank leading zeros: digit k (from the right) is shown when ipart >= 10**k, the units digit always
-    for k in range(1, width_int):
-        col = width_int - k
-        out[ipart < 10**k, col] = 0
+    for g in range(n_int):  # g = 0 is the units group
+        rest, group = np.divmod(rest, 1000) if g < n_int - 1 else (None, rest)
+        col = n_int - g
+        if g == 0:
+            pad, nopad = _LUT_UNITS[(True, units_tail)], _LUT_UNITS[(False, units_tail)]
+        else:
+            pad, nopad = _LUT_PAD, _LUT_NOPAD
+        if n_int == 1:
+            slots[:, col] = nopad[group]
+        else:
+            higher = ipart >= 1000 ** (g + 1)
+            shown = ipart >= 1000**g if g else np.ones_like(higher)
+            slots[:, col] = np.where(higher, pad[group], np.where(shown, nopad[group], 0))
     if precision:
-        out[:, 1 + width_int] = 46
-        frac_groups = -(-precision // 3)
-        padded = fpart * 10 ** (3 * frac_groups - precision)
-        buf = np.empty((mag.size, 3 * frac_groups), dtype=np.uint8)
-        for g in range(frac_groups):
-            padded, group = np.divmod(padded, 1000)
-            c = 3 * (frac_groups - 1 - g)
-            buf[:, c : c + 3] = _LUT3[group]
-        out[:, 2 + width_int : 2 + width_int + precision] = buf[:, :precision]
-    out[:, -1] = 32
-    out.reshape(n_rows, n_cols, width)[:, -1, -1] = 10
+        rest = fpart * 10 ** (3 * n_frac - precision)
+        for i in range(n_frac):  # i = 0 is the last (least significant) group
+            rest, group = np.divmod(rest, 1000) if i < n_frac - 1 else (None, rest)
+            col = n_slots - 1 - i
+            slots[:, col] = _LUT_FRAC_LAST[precision - 3 * (n_frac - 1)][group] if i == 0 else _LUT_PAD[group]
+    out = slots.view(np.uint8).reshape(n_rows, n_cols, 4 * n_slots)
+    # the value separator sits in the last slot, right after the last digit; end each row there instead
+    sep_at = 4 * (n_slots - 1) + (precision - 3 * (n_frac - 1) if precision else 3)
+    out[:, -1, sep_at] = _NEWLINE
     flat = out.ravel()
     return flat[flat != 0].tobytes()
 
@@ -566,6 +590,11 @@ def _quats_to_euler(quats: np.ndarray, order: str) -> np.ndarray:
     return e.reshape(*shape, 3)
 
 
+def _continuous_euler(euler: np.ndarray) -> np.ndarray:
+    """Unwrap Euler angles along frames (steps of 360 degrees): same rotations, no spins in importers' curves."""
+    return np.unwrap(euler, period=360.0, axis=0) if euler.shape[0] > 1 else euler
+
+
 def local_to_bvh(
     names: Sequence[str],
     parents: np.ndarray,
@@ -591,7 +620,7 @@ def local_to_bvh(
     pos_set = {int(j) for j in position_joints}
     rot_names = [f"{a}rotation" for a in order]
     channels = [(["Xposition", "Yposition", "Zposition"] if j in pos_set else []) + rot_names for j in range(J)]
-    euler = _quats_to_euler(quats, order)  # (F, J, 3)
+    euler = _continuous_euler(_quats_to_euler(quats, order))  # (F, J, 3)
     blocks = []
     for j in range(J):
         if j in pos_set:
@@ -671,17 +700,20 @@ def resample(bvh: BVH, fps: float) -> BVH:
     else:
         i0 = np.minimum(np.floor(s).astype(np.int64), F - 2)
         t = (s - i0)[:, None]
-        m = bvh.motion
-        motion = m[i0] * (1.0 - t) + m[i0 + 1] * t
         layout = _rotation_layout(bvh.channels)
         full = [j for j, (order, _) in enumerate(layout) if len(order) == 3]
+        partial = [c for order, cols in layout if 0 < len(order) < 3 for c in cols]
+        m = bvh.motion.copy()
+        # one- or two-axis joints are interpolated per angle: unwrap so 179 -> -179 goes the short way
+        m[:, partial] = np.unwrap(m[:, partial], period=360.0, axis=0)
+        motion = m[i0] * (1.0 - t) + m[i0 + 1] * t
         if full:
             quats = _unroll(_euler_to_quats(bvh)[:, full])
             q = _slerp(quats[i0], quats[i0 + 1], t[:, :, None])
             for order in {layout[j][0] for j in full}:
                 sel = [k for k, j in enumerate(full) if layout[j][0] == order]
                 cols = np.array([layout[full[k]][1] for k in sel])
-                motion[:, cols] = _quats_to_euler(q[:, sel], order)
+                motion[:, cols] = _continuous_euler(_quats_to_euler(q[:, sel], order))
     return BVH(
         names=list(bvh.names),
         parents=bvh.parents.copy(),

@@ -597,3 +597,23 @@ def test_cli_bad_input_one_line_exit_2_no_output(tmp_path):
     assert "Traceback" not in res.stderr
     assert not out.exists()
     assert not out.parent.exists() or list(out.parent.iterdir()) == []
+
+
+def test_written_euler_curves_are_continuous():
+    # a steady turn through +-180 degrees: principal-range Euler angles would jump by 360
+    t = np.arange(100) / 60.0
+    rot = Rotation.from_rotvec(np.radians(400.0) * t[:, None] * np.array([0.2, 0.9, 0.1]) / np.linalg.norm([0.2, 0.9, 0.1]))
+    quats = rot.as_quat(scalar_first=True)[:, None]
+    b = local_to_bvh(["Hips"], np.array([-1]), np.zeros((1, 3)), quats, np.zeros((100, 1, 3)), 1 / 60)
+    assert np.abs(np.diff(b.motion[:, 3:], axis=0)).max() < 30.0
+    q, _ = bvh_to_local(b)
+    assert rotation_angle_deg(q, quats).max() < 1e-7
+
+
+def test_resample_single_axis_joint_takes_the_short_way():
+    channels = [["Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"], ["Yrotation"]]
+    motion = np.array([[0, 0, 0, 0, 0, 0, 170.0], [0, 0, 0, 0, 0, 0, -170.0], [0, 0, 0, 0, 0, 0, -150.0]])
+    b = BVH(["Hips", "Head"], np.array([-1, 0]), np.zeros((2, 3)), channels, {}, 1 / 30, motion)
+    out = resample(b, 60)
+    assert out.n_frames == 5
+    np.testing.assert_allclose(np.mod(out.motion[:, 6], 360), [170, 180, 190, 200, 210])
