@@ -13,6 +13,7 @@ from scipy import special, stats
 # and below 1e-7 up to k = 276, for df >= 2.
 _N_Z = 128
 _N_S = 48
+_N_S_FEW_DF = 160  # below 10 df the scale density has a long tail and needs more nodes
 _Z_LO, _Z_HI = -9.0, 9.0
 
 
@@ -38,7 +39,7 @@ def ptukey_sf(q: np.ndarray | float, k: int, df: float) -> np.ndarray:
     # s = sqrt(chi2_df / df): integrate over its central mass (tails below 1e-16 contribute nothing)
     lo = np.sqrt(stats.chi2.ppf(1e-16, df) / df)
     hi = np.sqrt(stats.chi2.isf(1e-16, df) / df)
-    x, wt = np.polynomial.legendre.leggauss(_N_S)
+    x, wt = np.polynomial.legendre.leggauss(_N_S if df >= 10 else _N_S_FEW_DF)
     half = (hi - lo) / 2.0
     s = lo + half * (x + 1.0)
     log_g = (np.log(2.0) + (df / 2.0) * np.log(df / 2.0) - special.gammaln(df / 2.0)
