@@ -602,7 +602,9 @@ def test_cli_bad_input_one_line_exit_2_no_output(tmp_path):
 def test_written_euler_curves_are_continuous():
     # a steady turn through +-180 degrees: principal-range Euler angles would jump by 360
     t = np.arange(100) / 60.0
-    rot = Rotation.from_rotvec(np.radians(400.0) * t[:, None] * np.array([0.2, 0.9, 0.1]) / np.linalg.norm([0.2, 0.9, 0.1]))
+    axis = np.array([0.1, 0.15, 0.98]) / np.linalg.norm([0.1, 0.15, 0.98])  # mostly Z: far from gimbal lock
+    rot = Rotation.from_rotvec(np.radians(400.0) * t[:, None] * axis)
+    assert np.abs(np.diff(rot.as_euler("ZYX", degrees=True), axis=0)).max() > 300  # principal angles wrap
     quats = rot.as_quat(scalar_first=True)[:, None]
     b = local_to_bvh(["Hips"], np.array([-1]), np.zeros((1, 3)), quats, np.zeros((100, 1, 3)), 1 / 60)
     assert np.abs(np.diff(b.motion[:, 3:], axis=0)).max() < 30.0
