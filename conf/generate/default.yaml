@@ -1,1 +1,45 @@
-# owned by its stage's module; filled in as that module lands
+# Generation: `python -m pipeline.generate key=value ...` and the generate@<set> DVC stages
+# (pipeline.generation.stage). Paths are relative to the working directory.
+checkpoint: models/all/checkpoint.pt
+audio: null            # speech file (any format the audio layer reads, any length)
+# Style: a BVH example clip, a saved embedding (.npy), a style label (needs a label table), or a
+# list of them: several styles are blended by `weights`, or sequenced in time by `transitions`.
+style: null
+frames: null           # frame range "START STOP" of the style clip(s): one string, or a list (one per style)
+weights: null          # blend weights, one per style (normalised to sum 1; default equal)
+transitions: null      # seconds at which each style takes over (first 0): a schedule instead of a blend
+blend_seconds: 1.0     # length of each smooth (smoothstep) transition
+temperature: 1.0       # scale on the style posterior's sigma: 0 = its mean, larger = more random
+seed: 1234
+samples: 1             # sample k uses seed + k; with more than one, `_k` is added to the file names
+first_pose: example    # example (the first style clip's first frame) | mean (training mean pose) | a BVH path
+pca:
+  component: null      # principal component k (0-based) of the style embeddings to move along
+  amount: 0.0          # by this many standard deviations
+  bank: null           # embeddings to fit the PCA on: a label table .npz (default: the checkpoint's) or BVH clips
+labels: null           # style-label table (default: style_labels.npz beside the checkpoint)
+out: null              # output BVH; the WAV and the style embedding (.npy) are written beside it
+batch: null            # CSV of jobs (columns of the authors' test__evaluation_example_based.csv)
+out_dir: null          # folder for batch outputs (default: the CSV's folder)
+min_style_frames: 128  # shorter examples miss slow style properties (DESIGN.md section 9)
+chunk_frames: 512      # frames per chunk of speech encoding and pose decoding (bounds memory)
+precision: fp32        # weights of the recurrent loop: fp32 | bf16
+precision_digits: 6    # decimals in the output BVH
+device: cpu
+label_window: 512      # frames per training window when building the label table
+# The DVC stages: python -m pipeline.generation.stage set=heldout|unseen
+stage:
+  seeds: 2             # seeds per (take, style example): seed, seed + 1, ...
+  temperature: 1.0
+  first_pose: mean     # evaluation starts every take from the training mean pose (DESIGN.md section 9)
+  style_max_frames: 1200  # longer style takes are cut to their central window (attention is quadratic)
+  sets:
+    heldout:
+      model: all       # models/<model>/checkpoint.pt
+      takes: heldout   # audio: every held-out take
+      other_from: heldout  # the "other example" of the same style comes from held-out takes
+    unseen:
+      model: no_oration
+      takes: heldout
+      only_style: ${data.unseen_style}  # audio: held-out takes of the unseen style only
+      other_from: any  # every take of that style is unseen by this model

@@ -1,0 +1,394 @@
+"""Zero-shot example-based gesture generation: speech audio + a style (example clips, embeddings or
+labels) -> BVH motion on the model's skeleton, with the WAV and the style embedding used beside it.
+
+Python API::
+
+    gen = Generator("models/all/checkpoint.pt")
+    [res] = gen.generate("talk.wav", "happy.bvh", temperature=1.0, seed=1)
+    res.quats, res.positions     # (T, J, 4), (T, J, 3) local joint transforms, root at the origin facing +z
+    gen.write([res], "talk_happy.bvh", "talk.wav")
+
+CLI (key=value overrides of conf/generate/default.yaml; other config groups as `audio.x=...`)::
+
+    python -m pipeline.generate audio=talk.wav style=happy.bvh out=talk_happy.bvh [temperature=1 seed=2
+        samples=3 first_pose=mean frames="250 850" checkpoint=models/all/checkpoint.pt
+        style=[a.bvh,b.bvh] weights=[0.7,0.3] | transitions=[0,10] blend_seconds=2
+        pca.component=0 pca.amount=2]
+    python -m pipeline.generate batch=jobs.csv out_dir=outputs/mine
+
+Temperature scales the style posterior's sigma (0 = the mean embedding); sample k uses seed + k.
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Mapping, Sequence
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, ListConfig, OmegaConf
+
+from pipeline import audio as audio_mod
+from pipeline.cli import entry_point
+from pipeline.errors import UserError
+from pipeline.generation.checkpoint import load_checkpoint
+from pipeline.generation.decoder import FusedDecoder
+from pipeline.generation.style import (LABELS_FILE, PCA, LabelTable, Posterior, StyleExample, blend,
+                                       encode_examples, fit_pca, load_example, load_labels, read_motion,
+                                       transition_schedule)
+from pipeline.motion import bvh as bvh_mod
+from pipeline.motion.features import decode, extract
+
+log = logging.getLogger(__name__)
+
+PRECISIONS = {"fp32": torch.float32, "bf16": torch.bfloat16}
+
+
+@dataclass
+class Result:
+    """One generated take: pose-state track, world root track, local joint transforms and its style."""
+
+    pose: np.ndarray          # (T, 15J+6) raw pose state y
+    root_pos: np.ndarray      # (T, 3) character root, starting at the origin
+    root_rot: np.ndarray      # (T, 4) starting at identity (facing +z)
+    quats: np.ndarray         # (T, J, 4) local joint rotations (BVH order)
+    positions: np.ndarray     # (T, J, 3) local joint positions
+    embedding: np.ndarray     # (D_e,) or per frame (T, D_e): the style used
+    seed: int
+    template: bvh_mod.BVH | None  # the style example whose skeleton (offsets, End Sites) the output uses
+
+
+def default_config(overrides: Sequence[str] = ()) -> DictConfig:
+    """The composed root config (conf/), with `generate` overrides applied (see `apply_overrides`)."""
+    from pipeline.config import compose
+
+    return apply_overrides(compose(), overrides)
+
+
+def apply_overrides(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:
+    """Apply key=value overrides: keys of the `generate` node bare (`seed=2`), others dotted (`audio.x=1`)."""
+    cfg = cfg.copy()
+    dotlist = []
+    for item in overrides:
+        if "=" not in item:
+            raise UserError(f"arguments must look like key=value, got {item!r}")
+        key, value = item.split("=", 1)
+        head = key.split(".")[0]
+        if head in cfg.generate:
+            key = f"generate.{key}"
+        elif head not in cfg or head == "generate":
+            if head != "generate":
+                raise UserError(f"unknown option {key!r} (see conf/generate/default.yaml)")
+        dotlist.append(f"{key}={value}")
+    try:
+        merged = OmegaConf.merge(cfg, OmegaConf.from_dotlist(dotlist))
+    except Exception as err:  # omegaconf grammar errors
+        raise UserError(f"bad option: {str(err).splitlines()[0]}") from None
+    return merged  # type: ignore[return-value]
+
+
+def _plain(value: Any) -> Any:
+    """OmegaConf containers -> plain Python (lists, dicts)."""
+    return OmegaConf.to_container(value, resolve=True) if isinstance(value, (DictConfig, ListConfig)) else value
+
+
+def _as_list(value: Any) -> list:
+    value = _plain(value)
+    if value is None:
+        return []
+    return list(value) if isinstance(value, (list, tuple)) else [value]
+
+
+class Generator:
+    """A loaded model plus the configuration of generation (audio features, style examples, output)."""
+
+    def __init__(self, checkpoint: str | Path | None = None, cfg: DictConfig | None = None) -> None:
+        self.cfg = cfg if cfg is not None else default_config()
+        g = self.cfg.generate
+        loaded = load_checkpoint(checkpoint if checkpoint is not None else g.checkpoint, g.device)
+        self.checkpoint = loaded.path
+        self.model, self.skeleton = loaded.model, loaded.skeleton
+        self.fps = 1.0 / self.model.dt
+        precision = str(g.precision)
+        if precision not in PRECISIONS:
+            raise UserError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+        self.decoder = FusedDecoder(self.model, PRECISIONS[precision], int(g.chunk_frames))
+        self._labels: LabelTable | None = None
+
+    # ------------------------------------------------------------------------------------------ inputs
+
+    def speech(self, audio_path: str | Path) -> np.ndarray:
+        """Speech features (T, 81) of an audio file at the model's frame rate."""
+        feats = audio_mod.file_features(audio_path, self.cfg.audio, fps=self.fps)
+        if len(feats) < 2:
+            raise UserError("audio too short: less than two motion frames", audio_path)
+        return feats
+
+    def example(self, path: str | Path, frames: object = None) -> StyleExample:
+        """A style example clip (optionally frames 'START STOP') as features on the model's skeleton."""
+        return load_example(path, self.skeleton, self.cfg.features, self.fps, int(self.cfg.generate.min_style_frames),
+                            frames)
+
+    def labels(self) -> LabelTable:
+        """The style-label table (generate.labels, or style_labels.npz beside the checkpoint)."""
+        if self._labels is None:
+            path = self.cfg.generate.labels or self.checkpoint.parent / LABELS_FILE
+            self._labels = load_labels(path)
+        return self._labels
+
+    def posterior(self, item: str | Path | np.ndarray, frames: object = None) -> Posterior:
+        """A style by example clip (.bvh), saved embedding (.npy) or label name."""
+        if isinstance(item, np.ndarray):
+            return self._fixed(item, "array")
+        text = str(item)
+        path = Path(text)
+        if path.suffix.lower() == ".bvh":
+            ex = self.example(path, frames)
+            mu, logvar = encode_examples(self.model, [ex.anim])
+            rng = "" if ex.frames == (0, ex.bvh.n_frames) else f"[{ex.frames[0]}:{ex.frames[1]}]"
+            return Posterior(mu[0], logvar[0], f"{path}{rng}", ex)
+        if path.suffix.lower() == ".npy":
+            if not path.is_file():
+                raise UserError("style embedding file not found", path)
+            try:
+                value = np.load(path, allow_pickle=False)
+            except (OSError, ValueError) as err:
+                raise UserError(f"cannot read style embedding ({err})", path) from None
+            return self._fixed(value, str(path), path)
+        if path.suffix or os.sep in text or "/" in text:
+            raise UserError("style must be a .bvh clip, a .npy embedding or a style label", path)
+        return self.labels().posterior(text)
+
+    def _fixed(self, value: np.ndarray, source: str, path: Path | None = None) -> Posterior:
+        value = np.asarray(value, dtype=np.float64)
+        if value.shape[-1:] != (self.model.style_dim,) or value.ndim > 2:
+            raise UserError(f"style embedding has shape {value.shape}, the model needs ({self.model.style_dim},) "
+                            f"or (frames, {self.model.style_dim})", path)
+        return Posterior(value, None, source)
+
+    def first_pose(self, spec: str, posteriors: Sequence[Posterior]) -> np.ndarray:
+        """Raw first pose y: 'example' (first style clip's first frame), 'mean' (training mean) or a BVH."""
+        spec = str(spec)
+        if spec == "mean":
+            return self.model.anim_output_mean.numpy().astype(np.float32)
+        if spec == "example":
+            ex = next((p.example for p in posteriors if p.example is not None), None)
+            if ex is None:
+                log.info("no example clip among the styles: starting from the training mean pose")
+                return self.model.anim_output_mean.numpy().astype(np.float32)
+            return ex.anim[0, : self.model.layout.output_dim]
+        bvh = read_motion(spec, self.skeleton, self.fps)
+        if bvh.n_frames < 4:
+            raise UserError("first-pose clip needs at least 4 frames", spec)
+        quats, positions = bvh_mod.bvh_to_local(bvh)
+        f = self.cfg.features
+        feats = extract(quats[:4], positions[:4], bvh.parents, bvh.names, 1.0 / self.fps,
+                        spine_joint=f.spine_joint, head_joint=f.head_joint, gaze_distance=float(f.gaze_distance))
+        return feats.anim[0, : self.model.layout.output_dim].astype(np.float32)
+
+    def pca(self, bank: object = None) -> PCA:
+        """PCA of style embeddings: of a label table's bank (default: the checkpoint's) or of BVH clips."""
+        items = _as_list(bank)
+        if not items:
+            return fit_pca(self.labels().bank_mu)
+        if len(items) == 1 and str(items[0]).endswith(".npz"):
+            return fit_pca(load_labels(items[0]).bank_mu)
+        mus = np.stack([self.posterior(p).mu for p in items])
+        return fit_pca(mus)
+
+    # ---------------------------------------------------------------------------------------- the style
+
+    def style_track(self, posteriors: Sequence[Posterior], n_frames: int, temperature: float, seed: int,
+                    weights: Sequence[float] | None = None, transitions: Sequence[float] | None = None,
+                    blend_seconds: float = 1.0, pca: PCA | None = None, pca_component: int | None = None,
+                    pca_amount: float = 0.0) -> np.ndarray:
+        """Draw every style's embedding (numpy Generator(seed)), then blend, sequence and/or PCA-move them."""
+        rng = np.random.default_rng(seed)
+        draws = []
+        for p in posteriors:
+            e = p.draw(temperature, rng)
+            if e.ndim == 2:  # a saved per-frame embedding: fit it to this take's length
+                e = e[np.minimum(np.arange(n_frames), len(e) - 1)]
+            draws.append(e)
+        if transitions:
+            starts = [int(round(float(s) * self.fps)) for s in transitions]
+            if any(d.ndim == 2 for d in draws):
+                raise UserError("transitions need one embedding per style, not per-frame embeddings")
+            track = transition_schedule(np.stack(draws), starts, n_frames, int(round(blend_seconds * self.fps)))
+        elif len(draws) == 1:
+            track = draws[0]
+        else:
+            if len({d.shape for d in draws}) > 1:
+                draws = [d if d.ndim == 2 else np.broadcast_to(d, (n_frames, d.shape[-1])) for d in draws]
+            track = blend(np.stack(draws), weights)
+        if pca_component is not None:
+            track = (pca or self.pca()).move(track, int(pca_component), float(pca_amount))
+        return np.asarray(track, dtype=np.float32)
+
+    # ------------------------------------------------------------------------------------------ generate
+
+    def run(self, speech: np.ndarray, style: np.ndarray, first_pose: np.ndarray) -> list[dict[str, np.ndarray]]:
+        """The network on a batch: speech (B, T, 81), style (B, D) or (B, T, D), first pose (B, Y), raw.
+
+        Every take starts at the origin facing +z, gazing at a point straight ahead (global +z).
+        """
+        batch = speech.shape[0]
+        root_pos = torch.zeros(batch, 3)
+        root_rot = torch.zeros(batch, 4)
+        root_rot[:, 0] = 1.0
+        gaze = torch.zeros(batch, 3)
+        gaze[:, 2] = float(self.cfg.features.gaze_distance)
+        out = self.decoder.run(torch.tensor(speech, dtype=torch.float32), torch.tensor(style, dtype=torch.float32),
+                               torch.tensor(first_pose, dtype=torch.float32), root_pos, root_rot, gaze)
+        return [{k: v[b].numpy() for k, v in out.items()} for b in range(batch)]
+
+    def generate(self, audio: str | Path | np.ndarray, style: object, *, frames: object = None,
+                 weights: Sequence[float] | None = None, transitions: Sequence[float] | None = None,
+                 blend_seconds: float | None = None, temperature: float | None = None, seed: int | None = None,
+                 samples: int | None = None, first_pose: str | None = None, pca_component: int | None = None,
+                 pca_amount: float | None = None, pca_bank: object = None) -> list[Result]:
+        """Generate `samples` takes for one audio (path or speech features (T, 81)) and style spec.
+
+        `style` is one item or a list (BVH clip, .npy embedding, label, or array); `frames` a range
+        for every clip or a list of ranges (one per style). Unset keywords come from conf generate.
+        """
+        g = self.cfg.generate
+        temperature = float(g.temperature if temperature is None else temperature)
+        seed = int(g.seed if seed is None else seed)
+        samples = int(g.samples if samples is None else samples)
+        if samples < 1:
+            raise UserError(f"samples must be at least 1, got {samples}")
+        items = style if isinstance(style, (list, tuple)) else [style]
+        if not items or any(i is None for i in items):
+            raise UserError("no style given (style=clip.bvh, an embedding .npy or a label)")
+        ranges = _plain(g.frames if frames is None else frames)
+        if isinstance(ranges, (list, tuple)) and ranges and isinstance(ranges[0], (list, tuple, str, type(None))):
+            if len(ranges) != len(items):
+                raise UserError(f"{len(ranges)} frame ranges for {len(items)} styles")
+        else:
+            ranges = [ranges] * len(items)
+        posteriors = [self.posterior(item, r) for item, r in zip(items, ranges)]
+        speech = self.speech(audio) if not isinstance(audio, np.ndarray) else np.asarray(audio, np.float32)
+        n_frames = len(speech)
+        pose0 = self.first_pose(g.first_pose if first_pose is None else first_pose, posteriors)
+        comp = g.pca.component if pca_component is None else pca_component
+        pca = self.pca(g.pca.bank if pca_bank is None else pca_bank) if comp is not None else None
+        tracks = [self.style_track(posteriors, n_frames, temperature, seed + k, _plain(weights if weights is not None
+                                   else g.weights), _plain(transitions if transitions is not None else g.transitions),
+                                   float(g.blend_seconds if blend_seconds is None else blend_seconds), pca, comp,
+                                   float(g.pca.amount if pca_amount is None else pca_amount))
+                  for k in range(samples)]
+        per_frame = any(t.ndim == 2 for t in tracks)
+        style_batch = np.stack([np.broadcast_to(t, (n_frames, t.shape[-1])) if per_frame else t for t in tracks])
+        outs = self.run(np.broadcast_to(speech, (samples,) + speech.shape), style_batch,
+                        np.broadcast_to(pose0, (samples, len(pose0))))
+        template = next((p.example.bvh for p in posteriors if p.example is not None), None)
+        results = []
+        for k, (out, track) in enumerate(zip(outs, tracks)):
+            quats, positions = decode(out["pose"], self.skeleton.num_joints, out["root_pos"].astype(np.float64),
+                                      out["root_rot"].astype(np.float64), self.hips)
+            results.append(Result(out["pose"], out["root_pos"], out["root_rot"], quats, positions, track, seed + k,
+                                  template))
+        log.info("generated %d x %d frames (%s)", samples, n_frames, ", ".join(p.source for p in posteriors))
+        return results
+
+    @property
+    def hips(self) -> int:
+        """Index of the skeleton's root joint."""
+        return int(np.flatnonzero(self.skeleton.parents < 0)[0])
+
+    # -------------------------------------------------------------------------------------------- output
+
+    def to_bvh(self, result: Result) -> bvh_mod.BVH:
+        """The result as a BVH at the model's frame rate on the style example's skeleton (else the model's)."""
+        t = result.template
+        offsets = t.offsets if t is not None else self.skeleton.offsets
+        end_sites = t.end_sites if t is not None else None
+        return bvh_mod.local_to_bvh(list(self.skeleton.names), self.skeleton.parents, offsets, result.quats,
+                                    result.positions, 1.0 / self.fps, position_joints=(self.hips,),
+                                    end_sites=end_sites)
+
+    def write(self, results: Sequence[Result], out: str | Path, audio: str | Path | None,
+              into: Path | None = None) -> list[Path]:
+        """Write OUT.bvh (OUT_k.bvh for several samples) with the WAV and the embedding .npy beside each.
+
+        All files appear together or not at all; `into` is a staging folder of the caller's (batch mode).
+        """
+        out = Path(out)
+        if out.suffix.lower() != ".bvh":
+            raise UserError("output must be a .bvh path", out)
+        paths = [out] if len(results) == 1 else [out.with_name(f"{out.stem}_{r.seed - results[0].seed}.bvh")
+                                                 for r in results]
+        with contextlib.ExitStack() as stack:
+            tmp = into if into is not None else stack.enter_context(staged(out.parent))
+            for res, path in zip(results, paths):
+                bvh_mod.write_bvh(tmp / path.name, self.to_bvh(res), int(self.cfg.generate.precision_digits))
+                np.save(tmp / f"{path.stem}.npy", res.embedding)
+                if audio is not None:
+                    write_wav_copy(audio, tmp / f"{path.stem}.wav")
+        return paths
+
+
+@contextlib.contextmanager
+def staged(folder: str | Path) -> Iterator[Path]:
+    """A temporary folder inside `folder`; its files move into `folder` only if the block succeeds."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".generate.", suffix=".tmp", dir=folder))
+    try:
+        yield tmp
+        for item in sorted(tmp.iterdir()):
+            os.replace(item, folder / item.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_wav_copy(audio: str | Path, target: Path) -> None:
+    """The input speech beside the output: a byte copy of a .wav, else the decoded audio as 16-bit WAV."""
+    audio = Path(audio)
+    if audio.suffix.lower() == ".wav":
+        shutil.copyfile(audio, target)
+        return
+    import soundfile as sf
+
+    samples, sr = audio_mod.read_audio(audio)
+    sf.write(str(target), samples, sr, subtype="PCM_16", format="WAV")
+
+
+def generate_from_config(cfg: DictConfig) -> list[Path]:
+    """The CLI's single-take mode: everything from `cfg.generate`."""
+    g = cfg.generate
+    if g.audio is None:
+        raise UserError("no audio given (audio=speech.wav)")
+    if g.out is None:
+        raise UserError("no output given (out=result.bvh)")
+    if g.style is None:
+        raise UserError("no style given (style=clip.bvh, an embedding .npy or a label)")
+    gen = Generator(cfg=cfg)
+    results = gen.generate(g.audio, _as_list(g.style), frames=_plain(g.frames))
+    paths = gen.write(results, g.out, g.audio)
+    for p in paths:
+        log.info("wrote %s", p)
+    return paths
+
+
+@entry_point
+def main(argv: Sequence[str] | None = None) -> None:
+    """`python -m pipeline.generate key=value ...` (see the module docstring)."""
+    cfg = default_config(sys.argv[1:] if argv is None else argv)
+    if cfg.generate.batch is not None:
+        from pipeline.generation.batch import run_batch
+
+        run_batch(cfg)
+    else:
+        generate_from_config(cfg)
+
+
+if __name__ == "__main__":
+    main()

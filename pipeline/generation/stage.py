@@ -1,0 +1,131 @@
+"""The generate@<set> DVC stages: `python -m pipeline.generation.stage set=heldout|unseen [key=value ...]`.
+
+- heldout: the `all` model; for every held-out take, its audio with (a) its own motion as the style
+  example ("own") and (b) another held-out take of the same style ("other"), `stage.seeds` seeds each.
+- unseen: the `no_oration` model; every held-out take of the unseen style (Speech, the paper's
+  Oration) with (a) its own motion and (b) another take of that style: none was seen in training.
+
+Every take starts from the training mean pose (DESIGN.md section 9: starting from the example's own
+first frame would hide a decoder that ignores the style). Outputs go to `<paths.outputs>/<set>/`
+(BVH + WAV + embedding .npy per take) with `manifest.csv`, written atomically.
+"""
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from pipeline.cli import entry_point
+from pipeline.config import CONF_DIR, load_params
+from pipeline.errors import UserError
+from pipeline.io import atomic_dir
+
+log = logging.getLogger(__name__)
+
+# `style` is the style example's BVH (cropped to [style_start, style_stop)); `label` is the audio take's style.
+MANIFEST_COLUMNS = ["file", "take", "label", "audio", "condition", "style", "style_take", "style_start", "style_stop",
+                    "model", "checkpoint", "seed", "temperature", "first_pose"]
+
+
+def stage_config(overrides: Sequence[str]) -> tuple[str, DictConfig]:
+    """(set name, params.yaml config) with conf/generate/default.yaml beneath `generate` for missing keys."""
+    names = [o.split("=", 1)[1] for o in overrides if o.startswith("set=")]
+    rest = [o for o in overrides if not o.startswith("set=")]
+    if len(names) != 1:
+        raise UserError("say which output set to generate: set=heldout or set=unseen")
+    cfg = load_params(rest)
+    base = OmegaConf.create({"generate": OmegaConf.load(CONF_DIR / "generate" / "default.yaml")})
+    cfg = OmegaConf.merge(base, cfg)
+    sets = cfg.generate.stage.sets
+    if names[0] not in sets:
+        raise UserError(f"unknown set {names[0]!r} (known: {', '.join(sets)})")
+    return names[0], cfg  # type: ignore[return-value]
+
+
+def central_window(n_frames: int, max_frames: int) -> tuple[int, int]:
+    """The central `max_frames` frames of a take (all of it if shorter)."""
+    if n_frames <= max_frames:
+        return 0, n_frames
+    start = (n_frames - max_frames) // 2
+    return start, start + max_frames
+
+
+def plan(manifest: pd.DataFrame, set_cfg: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The (audio take, style take, condition) jobs of one set, in a stable order."""
+    takes = manifest.sort_values("take").reset_index(drop=True)
+    audio = takes[takes["split"] == set_cfg["takes"]]
+    only = set_cfg.get("only_style")
+    if only:
+        audio = audio[audio["style"] == only]
+    if audio.empty:
+        raise UserError(f"no {set_cfg['takes']} takes{f' of style {only}' if only else ''} in the manifest")
+    pool = takes if set_cfg.get("other_from", "heldout") == "any" else takes[takes["split"] == set_cfg["other_from"]]
+    jobs = []
+    for row in audio.to_dict("records"):
+        jobs.append({"audio": row, "style": row, "condition": "own"})
+        same = pool[(pool["style"] == row["style"]) & (pool["take"] != row["take"])]
+        if same.empty:
+            log.warning("%s: no other %s take of style %s; only its own example is used", row["take"],
+                        set_cfg.get("other_from"), row["style"])
+            continue
+        # the next take of the same style after this one (cyclically): deterministic, each used evenly
+        later = same[same["take"] > row["take"]]
+        other = (later if not later.empty else same).iloc[0].to_dict()
+        jobs.append({"audio": row, "style": other, "condition": "other"})
+    return jobs
+
+
+def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
+    """Generate one output set; returns its manifest."""
+    from pipeline.generate import Generator
+
+    g = cfg.generate
+    st = g.stage
+    set_cfg = OmegaConf.to_container(st.sets[set_name], resolve=True)
+    processed = Path(cfg.paths.processed)
+    manifest_path = processed / "manifest.csv"
+    if not manifest_path.is_file():
+        raise UserError("manifest not found (run the ingest stage first)", manifest_path)
+    manifest = pd.read_csv(manifest_path)
+    checkpoint = Path(cfg.paths.models) / str(set_cfg["model"]) / "checkpoint.pt"
+    gen = Generator(checkpoint, cfg)
+    jobs = plan(manifest, set_cfg)
+    seeds = int(st.seeds)
+    out_dir = Path(cfg.paths.outputs) / set_name
+    rows = []
+    with atomic_dir(out_dir) as tmp:
+        for job in tqdm(jobs, desc=f"generate@{set_name}", unit="job", file=sys.stderr):
+            audio, style = job["audio"], job["style"]
+            start, stop = central_window(int(style["frames"]), int(st.style_max_frames))
+            frames = f"{start} {stop}"
+            results = gen.generate(audio["wav"], [style["bvh"]], frames=frames, temperature=float(st.temperature),
+                                   seed=int(cfg.seed), samples=seeds, first_pose=str(st.first_pose),
+                                   weights=[1.0], transitions=[])
+            for res in results:
+                name = f"{audio['take']}__{job['condition']}__s{res.seed}.bvh"
+                gen.write([res], tmp / name, audio["wav"], into=tmp)
+                rows.append({"file": name, "take": audio["take"], "label": audio["style"], "audio": audio["wav"],
+                             "condition": job["condition"], "style": style["bvh"], "style_take": style["take"],
+                             "style_start": start, "style_stop": stop, "model": set_cfg["model"],
+                             "checkpoint": str(checkpoint), "seed": res.seed, "temperature": float(st.temperature),
+                             "first_pose": str(st.first_pose)})
+        table = pd.DataFrame(rows, columns=MANIFEST_COLUMNS)
+        table.to_csv(tmp / "manifest.csv", index=False)
+    log.info("generate@%s: %d takes in %s", set_name, len(table), out_dir)
+    return table
+
+
+@entry_point
+def main(argv: Sequence[str] | None = None) -> None:
+    """`python -m pipeline.generation.stage set=heldout|unseen [key=value ...]`."""
+    set_name, cfg = stage_config(sys.argv[1:] if argv is None else argv)
+    run(set_name, cfg)
+
+
+if __name__ == "__main__":
+    main()

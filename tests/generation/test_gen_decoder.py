@@ -1,0 +1,64 @@
+"""The fused inference loop computes what ZeroEGGS.unroll computes; chunked speech encoding is exact."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from pipeline.generation.decoder import FusedDecoder, encode_speech_range
+from pipeline.model.zeggs import build_model
+
+from conftest import TINY
+
+
+def _model(layers: int, joints: int = 6):
+    torch.manual_seed(layers)
+    cfg = {**TINY, "generator": {**TINY["generator"], "layers": layers}}
+    m = build_model(cfg, n_joints=joints, audio_dim=81).eval()
+    with torch.no_grad():  # non-trivial statistics, including constant output dims (std 0)
+        m.anim_input_mean.normal_()
+        m.anim_input_std.uniform_(0.5, 2.0)
+        m.anim_output_mean.normal_()
+        m.anim_output_std.uniform_(0.1, 1.0)
+        m.anim_output_std[8:14] = 0.0
+    return m
+
+
+def _inputs(m, batch: int, frames: int, per_frame_style: bool):
+    g = torch.Generator().manual_seed(5)
+    d = m.style_dim
+    style = torch.randn(batch, frames, d, generator=g) if per_frame_style else torch.randn(batch, d, generator=g)
+    rot = torch.nn.functional.normalize(torch.tensor([[1.0, 0.0, 0.3, 0.0]]).repeat(batch, 1), dim=-1)
+    return (torch.randn(batch, frames, 81, generator=g), style, torch.randn(batch, m.layout.output_dim, generator=g),
+            torch.randn(batch, 3, generator=g) * torch.tensor([1.0, 0.0, 1.0]), rot,
+            torch.tensor([[0.0, 0.0, 100.0]]).repeat(batch, 1))
+
+
+@pytest.mark.parametrize("layers,per_frame,chunk", [(1, False, 64), (2, True, 37), (2, False, 1000)])
+def test_fused_loop_matches_unroll(layers, per_frame, chunk) -> None:
+    m = _model(layers)
+    audio, style, pose, rpos, rrot, gaze = _inputs(m, 3, 150, per_frame)
+    with torch.no_grad():
+        ref = m.unroll(m.encode_speech(audio), style, pose, rpos, rrot, gaze)
+    out = FusedDecoder(m, chunk=chunk).run(audio, style, pose, rpos, rrot, gaze)
+    for key in ("pose", "root_pos", "root_rot"):
+        scale = ref[key].abs().max().item()
+        assert (out[key] - ref[key]).abs().max().item() <= 1e-5 * max(scale, 1.0), key
+
+
+def test_bf16_weights_stay_close() -> None:
+    m = _model(2)
+    audio, style, pose, rpos, rrot, gaze = _inputs(m, 2, 120, False)
+    ref = FusedDecoder(m).run(audio, style, pose, rpos, rrot, gaze)
+    low = FusedDecoder(m, dtype=torch.bfloat16).run(audio, style, pose, rpos, rrot, gaze)
+    err = (low["pose"] - ref["pose"]).abs().max().item()
+    assert 0 < err < 0.05 * ref["pose"].abs().max().item()
+
+
+@pytest.mark.parametrize("start,stop", [(0, 20), (7, 93), (80, 120), (0, 120)])
+def test_speech_encoding_in_chunks_is_exact(start, stop) -> None:
+    m = _model(1)
+    audio = torch.randn(2, 120, 81)
+    with torch.no_grad():
+        whole = m.encode_speech(audio)
+    part = encode_speech_range(m, audio, start, stop)
+    torch.testing.assert_close(part, whole[:, start:stop], rtol=1e-5, atol=1e-6)

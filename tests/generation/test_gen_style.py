@@ -1,0 +1,99 @@
+"""Style control: blending, transitions, PCA directions, the label table, frame ranges and errors."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.errors import UserError
+from pipeline.generation.style import (Posterior, blend, fit_pca, load_labels, parse_frames, smoothstep,
+                                       transition_schedule)
+
+
+def test_blend_is_the_normalised_weighted_mean() -> None:
+    e = np.array([[1.0, 0.0], [0.0, 2.0], [4.0, 4.0]])
+    np.testing.assert_allclose(blend(e, [1, 1, 2]), (e[0] + e[1] + 2 * e[2]) / 4, rtol=1e-6)
+    np.testing.assert_allclose(blend(e, [0, 3, 0]), e[1])
+    np.testing.assert_allclose(blend(e), e.mean(axis=0), rtol=1e-6)
+    with pytest.raises(UserError):
+        blend(e, [1, 1])
+    with pytest.raises(UserError):
+        blend(e, [0, 0, 0])
+
+
+def test_transition_is_smooth_and_reaches_each_style() -> None:
+    e = np.array([[0.0, 0.0], [1.0, -2.0], [3.0, 1.0]])
+    track = transition_schedule(e, [0, 100, 200], 300, 40)
+    assert track.shape == (300, 2)
+    np.testing.assert_allclose(track[:80], np.broadcast_to(e[0], (80, 2)))
+    np.testing.assert_allclose(track[121:180], np.broadcast_to(e[1], (59, 2)), atol=1e-6)
+    np.testing.assert_allclose(track[221:], np.broadcast_to(e[2], (79, 2)), atol=1e-6)
+    np.testing.assert_allclose(track[100], (e[0] + e[1]) / 2, atol=1e-6)  # halfway at the transition time
+    # no hard switch: the largest per-frame change is 1.5 / 40 of the jump (smoothstep's peak slope)
+    steps = np.abs(np.diff(track, axis=0))
+    jump = np.abs(np.diff(e, axis=0)).max()
+    assert steps.max() <= 1.5 * jump / 40 + 1e-6
+    hard = transition_schedule(e, [0, 100, 200], 300, 0)
+    np.testing.assert_allclose(hard[99], e[0])
+    np.testing.assert_allclose(hard[100], e[1])
+    with pytest.raises(UserError):
+        transition_schedule(e, [0, 200, 100], 300, 10)
+    with pytest.raises(UserError):
+        transition_schedule(e, [5, 100, 200], 300, 10)
+
+
+def test_smoothstep_has_flat_ends() -> None:
+    x = np.array([-1.0, 0.0, 1e-4, 0.5, 1 - 1e-4, 1.0, 2.0])
+    y = smoothstep(x)
+    np.testing.assert_allclose(y[[0, 1, 3, 5, 6]], [0, 0, 0.5, 1, 1])
+    assert y[2] < 1e-7 and 1 - y[4] < 1e-7
+
+
+def test_pca_finds_the_main_axis_and_moves_along_it() -> None:
+    rng = np.random.default_rng(0)
+    axis = np.array([3.0, 4.0, 0.0, 0.0]) / 5.0
+    x = rng.standard_normal((500, 1)) * 5.0 * axis + rng.standard_normal((500, 4)) * 0.1 + 7.0
+    pca = fit_pca(x)
+    assert abs(abs(pca.components[0] @ axis) - 1.0) < 1e-3
+    assert pca.std[0] == pytest.approx(np.std(x @ pca.components[0], ddof=1))
+    e = x[3]
+    moved = pca.move(e, 0, 2.0)
+    delta = pca.project(moved) - pca.project(e)
+    np.testing.assert_allclose(delta, [2.0, 0, 0, 0], atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(moved - e), 2.0 * pca.std[0], rtol=1e-5)
+    # signs are deterministic: refitting a shuffled copy gives the same axes
+    np.testing.assert_allclose(fit_pca(x[::-1]).components, pca.components, atol=1e-8)
+    with pytest.raises(UserError):
+        pca.move(e, 4, 1.0)
+
+
+def test_posterior_draw_temperature() -> None:
+    p = Posterior(np.array([1.0, -1.0]), np.log(np.array([4.0, 0.25])), "x")
+    np.testing.assert_allclose(p.draw(0.0, np.random.default_rng(1)), p.mu)
+    eps = np.random.default_rng(1).standard_normal(2)
+    np.testing.assert_allclose(p.draw(0.5, np.random.default_rng(1)), p.mu + 0.5 * np.array([2.0, 0.5]) * eps,
+                               rtol=1e-6)
+    fixed = Posterior(np.array([3.0, 3.0]), None, "npy")
+    np.testing.assert_allclose(fixed.draw(1.0, np.random.default_rng(2)), [3.0, 3.0])
+
+
+@pytest.mark.parametrize("text,expected", [("250 850", (250, 850)), ([10, 20], (10, 20)), ("3:9", (3, 9)),
+                                           (None, None), ("", None), (float("nan"), None)])
+def test_parse_frames(text, expected) -> None:
+    assert parse_frames(text) == expected
+
+
+@pytest.mark.parametrize("bad", ["12", "a b", "9 3", "-1 5"])
+def test_parse_frames_rejects(bad) -> None:
+    with pytest.raises(UserError):
+        parse_frames(bad)
+
+
+def test_label_table_means_each_styles_windows(ws) -> None:
+    table = load_labels(ws.labels)
+    assert table.labels == sorted(set(ws.clips["style"]))
+    for k, name in enumerate(table.labels):
+        np.testing.assert_allclose(table.mu[k], table.bank_mu[table.bank_label == name].mean(axis=0), rtol=1e-6)
+    # 300-frame clips in 150-frame windows: two windows per clip
+    assert len(table.bank_mu) == 2 * len(ws.clips)
+    with pytest.raises(UserError, match="unknown style label 'Nope'.*Happy"):
+        table.posterior("Nope")
