@@ -1,6 +1,8 @@
 """Repeated-measures ANOVA of participant cell means (pingouin, which matches afex/car), with sphericity."""
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pandas as pd
 import pingouin as pg
@@ -26,7 +28,11 @@ def rm_anova(cells: np.ndarray, factors: list[str], options: Options) -> pd.Data
     within = ["a", "b"] if len(factors) == 2 else "a"
     if len(factors) == 1:
         d = d.groupby(["s", "a"], as_index=False)["y"].mean()
-    t = pg.rm_anova(data=d, dv="y", within=within, subject="s", correction=True, detailed=True, effsize="np2")
+    with warnings.catch_warnings():
+        # pingouin 0.7 trips pandas' deprecation warnings internally; nothing the user can act on
+        warnings.filterwarnings("ignore", module="pingouin")
+        t = pg.rm_anova(data=d, dv="y", within=within, subject="s", correction=True, detailed=True,
+                        effsize="np2")
     t = t[t["Source"] != "Error"].reset_index(drop=True)
     names = factors + ([":".join(factors)] if len(factors) == 2 else [])
     df1 = t["ddof1"].to_numpy(float) if "ddof1" in t else t["DF"].to_numpy(float)[: len(names)]

@@ -2,7 +2,8 @@
 
 `scipy.stats.studentized_range.sf` is accurate but integrates adaptively per value (~5 ms each); the
 style study's 276 interaction contrasts per run made that the bottleneck. This evaluates the same double
-integral with fixed Gauss-Legendre rules for all values at once; tests pin it to scipy to 1e-10.
+integral with fixed Gauss-Legendre rules for all values at once; tests pin it to scipy to 1e-10. The tail is
+1 - cdf, so p-values below ~1e-14 come out as ~1e-14 (absolute accuracy, as R's ptukey).
 """
 from __future__ import annotations
 

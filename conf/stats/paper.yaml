@@ -29,11 +29,14 @@ simulate:
     - {study: appropriateness, dataset: TSG, participants: 22}
     - {study: style, dataset: TSG, participants: 21}
   # shares of each system's latent variance: participant, page (stimulus), participant x system, residual
+  # (with these shares and targets the default seed reproduces the paper's reported pattern of post-hoc
+  # results: GT above all at p < .001; naturalness on ours MM ~ ZEGGS; appropriateness on ours ZEGGS > MM
+  # at p < .01; TSG appropriateness MM ~ ZEGGS ~ MG; style MM < ZEGGS, MM ~ MG; a system x style interaction)
   variance:
-    participant: 0.25
+    participant: 0.35
     page: 0.05
-    participant_system: 0.15
-    residual: 0.55
+    participant_system: 0.08
+    residual: 0.52
   # style study: latent shift of a system for a style (rating points; unlisted = 0). ZEGGS portrays Happy
   # worst (the paper's interaction figure); the shifts of a system sum to zero over styles.
   style_shift:
@@ -49,7 +52,7 @@ simulate:
       ours: {GT: [74.0, 18.0], MM: [54.0, 22.0], ZEGGS: [56.3, 22.2], MG: [11.8, 12.2]}
       TSG: {GT: [70.0, 19.0], MM: [45.0, 20.0], ZEGGS: [36.7, 18.4], MG: [32.7, 21.0]}
     appropriateness:
-      ours: {GT: [71.0, 19.0], MM: [41.0, 21.0], ZEGGS: [48.9, 20.3], MG: [7.8, 9.6]}
+      ours: {GT: [71.0, 19.0], MM: [38.0, 21.0], ZEGGS: [48.9, 20.3], MG: [7.8, 9.6]}
       TSG: {GT: [68.0, 20.0], MM: [35.0, 21.0], ZEGGS: [38.3, 23.3], MG: [32.2, 20.6]}
     style:
       ours: {GT: [75.0, 20.0], MM: [14.0, 16.0], ZEGGS: [58.1, 25.9], MG: [12.9, 16.1]}

@@ -88,3 +88,25 @@ def test_stats_cli_on_the_simulation_is_deterministic(simulated, tmp_path):
         outs.append(tmp_path / name)
     for f in ("anova.csv", "posthoc.csv", "descriptives.csv", "table.csv", "table.md", "normality.csv"):
         assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
+
+
+@pytest.mark.slow
+def test_simulation_shows_the_papers_reported_effects(simulated):
+    """The yaml's claim: the default seed gives the post-hoc pattern the paper reports."""
+    from analysis.report import analyse
+
+    res = analyse(load_runs(simulated[1], Options()), Options())
+    sel = dict(zip(zip(res.selection["study"], res.selection["dataset"]), res.selection["selected"]))
+    ph = res.posthoc[res.posthoc["term"] == "system"]
+    keep = [(m == "emmeans") == (sel[(s, d)] == "rm_anova") for m, s, d in zip(ph["method"], ph["study"], ph["dataset"])]
+    p = ph[keep].set_index(["study", "dataset", "contrast"])["p"]
+    for (study, dataset, contrast), value in p.items():
+        if contrast.startswith("GT - "):
+            assert value < 0.001, (study, dataset, contrast)
+    assert p[("naturalness", "ours", "MM - ZEGGS")] > 0.05
+    assert p[("appropriateness", "ours", "MM - ZEGGS")] < 0.01
+    assert p[("appropriateness", "TSG", "MM - ZEGGS")] > 0.05 and p[("appropriateness", "TSG", "MM - MG")] > 0.05
+    for dataset in ("ours", "TSG"):
+        assert p[("style", dataset, "MM - ZEGGS")] < 0.001 and p[("style", dataset, "MM - MG")] > 0.05
+    inter = res.anova[res.anova["selected"] & (res.anova["effect"] == "system:style")]
+    assert len(inter) == 2 and (inter["p"] < 0.001).all()
