@@ -1,1 +1,39 @@
-# owned by its stage's module; filled in as that module lands
+# The `evaluate` stage (pipeline/evaluate.py): objective metrics, style following, figures, previews.
+# Metric thresholds mirror the defaults of pipeline/metrics.py; change them here, never in code.
+sets: [heldout, unseen]          # output sets under paths.outputs, each with a manifest.csv
+heldout_set: heldout             # the set whose style following is scored (style_corr_*)
+unseen_set: unseen               # the set scored for the unseen style (oration_*)
+# Refuse to score a clip generated from the example's own first frame (DESIGN.md section 9): the manifest's
+# first_pose column must read `mean` when present; without the column a warning is logged.
+require_mean_first_pose: true
+fd:
+  window: 30                     # frames per window of the raw-feature FD
+  stride: 10
+  frame_components: 16           # per-frame PCA components of the reference (plus the residual norm)
+kinetic_segment_s: 2.0           # FID_k descriptors per segment of this length (more samples than per clip)
+hist_bins: 50                    # Hellinger histograms
+beat:
+  sigma: 3.0                     # frames (Li et al. 2021)
+  smooth: 5.0                    # Gaussian smoothing of upper-body speed before finding minima, frames
+  onset_hop_s: 0.01
+foot:
+  contact_height: 5.0            # cm above the foot's lowest point
+  contact_vspeed: 15.0           # cm/s
+style_probe:
+  # A generator parameter of the synthetic corpus is "measured" by a ridge regression from motion
+  # descriptors, fitted on the training takes' ground truth only; a parameter counts as measurable when
+  # the probe's correlation with the true value on the held-out ground truth reaches min_gt_corr.
+  ridge_alpha: 1.0
+  min_gt_corr: 0.7
+figures:
+  dpi: 110
+  pca_window_s: 6.4              # non-overlapping clips embedded for the Fig. PCA scatter
+  pca_components: 2
+  pc_shift_std: 1.0              # move along PC1 / PC2 by this many standard deviations
+  pc_demo_style: Neutral         # the neutral clip moved along PC1/PC2
+  pc_demo_seconds: 10.0
+  seed: 0
+previews:
+  heldout: 2                     # held-out samples rendered side by side (GT | generated | mismatched)
+  unseen: 1
+  seconds: 8.0

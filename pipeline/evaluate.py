@@ -1,0 +1,355 @@
+"""The `evaluate` stage: objective metrics of the generated output sets, style following, the unseen style,
+the paper's figures and rendered previews.
+
+`python -m pipeline.evaluate [key=value ...]` reads params.yaml and writes, under `paths.reports`:
+- `metrics.json` (for `dvc metrics show`): per output set (`heldout`, `unseen`) the distances fd_raw,
+  fd_kinetic, hellinger_speed, hellinger_accel (with `_gt`: the same distance between the two halves of the
+  ground truth, the sampling floor), beat_align (with `_gt` and `beat_align_mismatched_gt`: ground-truth motion
+  against another take's audio), jerk, accel, foot_sliding, diversity (across seeds; `_gt` across takes of a
+  style); for `heldout` the style-following correlations style_corr_<statistic> (with `_gt`: example vs the
+  ground truth of the audio's take, where that is another take); for `unseen` oration_recognized,
+  oration_hand_height, oration_gt_hand_height and highest_training_style_hand_height.
+- `figures/*.png`, `plots/*.csv` (data for `dvc plots`), `previews/*.mp4|gif`.
+
+Units: cm, cm/s, cm/s^2, cm/s^3; beat alignment in [0, 1]; Fréchet distances in the squared units of their
+(normalised) features.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from pipeline.cli import entry_point
+from pipeline.config import load_params
+from pipeline.errors import UserError
+from pipeline.evaluation import figures as F
+from pipeline.evaluation import scores as S
+from pipeline.evaluation import style_following as SF
+from pipeline.evaluation.data import (Motion, MotionCache, check_first_pose, generated_motion, gt_motion,
+                                      load_take_parameters, read_gt_table, read_output_manifest, style_example)
+from pipeline.io import atomic_dir, atomic_path
+
+log = logging.getLogger(__name__)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# JSON
+# ----------------------------------------------------------------------------------------------------------
+
+def to_json_value(x: Any) -> Any:
+    """Plain JSON types: numpy scalars to Python, NaN/inf to null (undefined, never a fake number)."""
+    if isinstance(x, Mapping):
+        return {str(k): to_json_value(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_json_value(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    return x
+
+
+def _undefined(d: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """Dotted keys whose value is undefined (NaN), for a warning."""
+    out = []
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out += _undefined(v, f"{prefix}{k}.")
+        elif isinstance(v, float) and not math.isfinite(v):
+            out.append(prefix + k)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Context shared by the sets
+# ----------------------------------------------------------------------------------------------------------
+
+class Context:
+    """Config, ground truth and caches shared by every part of the stage."""
+
+    def __init__(self, cfg: Mapping[str, Any]) -> None:
+        self.cfg = cfg
+        self.ecfg = cfg["evaluate"]
+        paths = cfg["paths"]
+        self.processed = Path(paths["processed"])
+        self.outputs = Path(paths["outputs"])
+        self.models = Path(paths["models"])
+        self.fps = float(cfg["data"]["fps"])
+        self.unseen_style = str(cfg["data"]["unseen_style"])
+        self.gt = read_gt_table(self.processed / "manifest.csv")
+        self.style_of = dict(zip(self.gt["take"], self.gt["style"]))
+        stats_path = self.processed / "features" / "stats.npz"
+        if not stats_path.exists():
+            raise UserError("normalisation statistics not found (run the features stage first)", stats_path)
+        with np.load(stats_path) as st:
+            self.mean, self.std = st["anim_output_mean"].astype(np.float64), st["anim_output_std"].astype(np.float64)
+        self.cache = MotionCache(self.fps, cfg["features"])
+        self.onsets = S.Onsets(int(cfg["audio"]["sample_rate"]), self.fps, float(self.ecfg["beat"]["onset_hop_s"]))
+        self.params = load_take_parameters(Path(cfg["data"]["raw_dir"]) / "style_params.json", self.gt)
+
+    def gt_clip(self, take: str) -> Motion:
+        """Ground truth of one corpus take."""
+        row = self.gt.loc[self.gt["take"] == take]
+        if row.empty:
+            raise UserError(f"take {take!r} is not in the data manifest", self.processed / "manifest.csv")
+        return gt_motion(self.cache, row.iloc[0].to_dict())
+
+    def gt_clips(self, split: str | None = None) -> list[Motion]:
+        """Ground truth of every take (of one split)."""
+        rows = self.gt if split is None else self.gt.loc[self.gt["split"] == split]
+        return [gt_motion(self.cache, r) for r in rows.to_dict("records")]
+
+
+def _group_key(m: Motion) -> tuple:
+    """Outputs that differ only in their seed."""
+    meta = m.meta
+    return (str(meta.get("audio")), str(meta.get("style_path")), meta.get("style_start"), meta.get("style_stop"),
+            meta.get("temperature"), meta.get("model"))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Style following and the unseen style
+# ----------------------------------------------------------------------------------------------------------
+
+def style_following(ctx: Context, rows: Sequence[Mapping[str, Any]], gen: Sequence[Motion]
+                    ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Correlation over held-out clips between example and output of every style statistic (and generator
+    parameter); returns the metrics and one row per clip and statistic for plots."""
+    examples = [style_example(ctx.cache, r, ctx.style_of) for r in rows]
+    ex_desc = [SF.descriptors(e) for e in examples]
+    out_desc = [SF.descriptors(g) for g in gen]
+    metrics: dict[str, Any] = {"n_style_clips": len(gen)}
+    for k, r in SF.correlations(ex_desc, out_desc, SF.STYLE_STATS).items():
+        metrics[f"style_corr_{k}"] = r
+    # Reference: the example against the real motion of the audio's take, where that is another take.
+    other = [i for i, r in enumerate(rows) if r["audio_take"] and r["audio_take"] != r["style_take"]]
+    gt_desc = {i: SF.descriptors(ctx.gt_clip(rows[i]["audio_take"])) for i in other}
+    for k in SF.STYLE_STATS:
+        metrics[f"style_corr_{k}_gt"] = (SF.correlations([ex_desc[i] for i in other], [gt_desc[i] for i in other],
+                                                         [k])[k] if len(other) >= 2 else float("nan"))
+
+    plot_rows = [{"clip": g.name, "style": e.style or "", "statistic": k, "example": ed[k], "generated": od[k]}
+                 for g, e, ed, od in zip(gen, examples, ex_desc, out_desc) for k in SF.STYLE_STATS]
+
+    if ctx.params:
+        pcfg = ctx.ecfg["style_probe"]
+        train = [t for t in ctx.gt_clips("train") if t.take in ctx.params]
+        test = [t for t in ctx.gt_clips("heldout") if t.take in ctx.params]
+        if len(train) >= 3 and len(test) >= 3:
+            probes = SF.fit_parameter_probes([SF.descriptors(t) for t in train], [ctx.params[t.take] for t in train],
+                                             [SF.descriptors(t) for t in test], [ctx.params[t.take] for t in test],
+                                             float(pcfg["ridge_alpha"]), float(pcfg["min_gt_corr"]))
+            corr, corr_gt = {}, {}
+            for name in probes.measurable:
+                probe = probes.probes[name]
+                ex_p, out_p = probe.predict(ex_desc), probe.predict(out_desc)
+                corr[name] = SF.M.pearson(ex_p, out_p)
+                if len(other) >= 2:
+                    corr_gt[name] = SF.M.pearson(probe.predict([ex_desc[i] for i in other]),
+                                                 probe.predict([gt_desc[i] for i in other]))
+                plot_rows += [{"clip": g.name, "style": e.style or "", "statistic": f"param:{name}",
+                               "example": float(a), "generated": float(b)}
+                              for g, e, a, b in zip(gen, examples, ex_p, out_p)]
+            metrics["style_corr_params"] = corr
+            metrics["style_corr_params_gt"] = corr_gt
+            metrics["style_param_probe_r"] = probes.gt_corr
+            log.info("generator parameters measurable from motion: %d of %d (%s)", len(probes.measurable),
+                     len(probes.gt_corr), ", ".join(probes.measurable))
+        else:
+            log.warning("too few takes with generator parameters (%d train, %d held-out) to probe them",
+                        len(train), len(test))
+    return metrics, plot_rows
+
+
+def oration(ctx: Context, gen: Sequence[Motion]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Hand height of the unseen style's outputs against its ground truth and every training style's."""
+    by_style: dict[str, list[float]] = {}
+    for t in ctx.gt_clips():
+        by_style.setdefault(t.style, []).append(SF.clip_style_stats(t)["hand_height"])
+    gen_h = [SF.clip_style_stats(g)["hand_height"] for g in gen]
+    try:
+        res = SF.oration_scores(gen_h, by_style, ctx.unseen_style)
+    except ValueError as err:
+        raise UserError(f"cannot score the unseen style: {err}", ctx.processed / "manifest.csv") from None
+    rows = [{"style": s, "source": "ground_truth", "hand_height": float(np.mean(v))}
+            for s, v in sorted(by_style.items())]
+    rows.append({"style": ctx.unseen_style, "source": "generated", "hand_height": res["oration_hand_height"]})
+    log.info("unseen style %s: generated hand height %.1f cm, ground truth %.1f, highest training style %s %.1f",
+             ctx.unseen_style, res["oration_hand_height"], res["oration_gt_hand_height"],
+             res["highest_training_style"], res["highest_training_style_hand_height"])
+    res = {k: v for k, v in res.items() if not isinstance(v, str)}  # metrics files hold numbers and booleans
+    return res, rows
+
+
+def per_style_rows(plot_rows: Sequence[Mapping[str, Any]], gen: Sequence[Motion], ctx: Context
+                   ) -> list[dict[str, Any]]:
+    """Per example style: mean generated statistic beside the mean of the examples' ground truth."""
+    table = pd.DataFrame([r for r in plot_rows if not str(r["statistic"]).startswith("param:")])
+    out = []
+    if not table.empty:
+        for (style, stat), g in table.groupby(["style", "statistic"], sort=True):
+            out.append({"style": style, "statistic": stat, "generated": float(g["generated"].mean()),
+                        "ground_truth": float(g["example"].mean())})
+    beats = pd.DataFrame([{"style": g.style or "", "generated": g.meta.get("beat_align", float("nan")),
+                           "ground_truth": S.beat_align(ctx.gt_clip(g.take), ctx.onsets(ctx.gt_clip(g.take).wav),
+                                                        ctx.ecfg["beat"]) if g.take else float("nan")}
+                          for g in gen])
+    for style, g in beats.groupby("style", sort=True):
+        out.append({"style": style, "statistic": "beat_align", "generated": float(np.nanmean(g["generated"])),
+                    "ground_truth": float(np.nanmean(g["ground_truth"]))})
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+# One set
+# ----------------------------------------------------------------------------------------------------------
+
+def evaluate_set(ctx: Context, name: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Metrics of one output set; also what the figures and previews need (rows, clips, references)."""
+    set_dir = ctx.outputs / name
+    manifest = read_output_manifest(set_dir, ctx.gt)
+    check_first_pose(manifest, set_dir / "manifest.csv", bool(ctx.ecfg["require_mean_first_pose"]))
+    rows = manifest.to_dict("records")
+    gen = [generated_motion(ctx.cache, r, ctx.style_of) for r in rows]
+    ref_takes = sorted({r["audio_take"] for r in rows if r["audio_take"]})
+    if not ref_takes:
+        raise UserError("no output's audio is a take of the corpus: nothing to compare with",
+                        set_dir / "manifest.csv")
+    ref = [ctx.gt_clip(t) for t in ref_takes]
+    log.info("set %s: %d generated clips against %d ground-truth takes", name, len(gen), len(ref))
+    metrics = S.set_metrics(gen, ref, ctx.onsets, ctx.mean, ctx.std, ctx.ecfg, _group_key, ctx.gt_clips())
+    extra: dict[str, Any] = {"rows": rows, "gen": gen, "ref": ref, "plot_rows": [], "oration_rows": []}
+    if name == ctx.ecfg["heldout_set"]:
+        m, plot_rows = style_following(ctx, rows, gen)
+        metrics.update(m)
+        extra["plot_rows"] = plot_rows
+        extra["style_rows"] = per_style_rows(plot_rows, gen, ctx)
+    if name == ctx.ecfg["unseen_set"]:
+        m, orows = oration(ctx, gen)
+        metrics.update(m)
+        extra["oration_rows"] = orows
+    return metrics, extra
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Figures and previews
+# ----------------------------------------------------------------------------------------------------------
+
+def set_figures(name: str, extra: Mapping[str, Any], fig_dir: Path, plot_dir: Path, dpi: int) -> None:
+    """Style-following scatter data, per-style bars and the unseen style's hand heights."""
+    by_stat: dict[str, list[dict[str, Any]]] = {}
+    for r in extra["plot_rows"]:
+        by_stat.setdefault(str(r["statistic"]).replace("param:", "param_").replace(".", "_"), []).append(r)
+    for stat, rows in by_stat.items():
+        F.write_csv(plot_dir / f"{name}_style_following_{stat}.csv",
+                    [{"style": r["style"], "example": r["example"], "generated": r["generated"]} for r in rows])
+    style_rows = extra.get("style_rows", [])
+    if style_rows:
+        F.write_csv(plot_dir / f"{name}_per_style.csv", style_rows)
+        units = {"hand_height": "cm", "hand_radius": "cm", "hand_spread": "cm", "sway": "cm/s"}
+        for stat in sorted({r["statistic"] for r in style_rows}):
+            F.style_bars(style_rows, stat, fig_dir / f"{name}_per_style_{stat}.png", units.get(stat, ""), dpi)
+    if extra["oration_rows"]:
+        rows = extra["oration_rows"]
+        F.write_csv(plot_dir / f"{name}_hand_height_by_style.csv", rows)
+        gt = {r["style"]: r["hand_height"] for r in rows if r["source"] == "ground_truth"}
+        gen = next(r["hand_height"] for r in rows if r["source"] == "generated")
+        unseen = next(r["style"] for r in rows if r["source"] == "generated")
+        F.hand_height_by_style(gt, unseen, gen, fig_dir / f"{name}_hand_height_by_style.png", dpi)
+
+
+def training_figures(ctx: Context, fig_dir: Path, dpi: int) -> int:
+    """One figure of loss curves per trained variant under paths.models."""
+    n = 0
+    if not ctx.models.is_dir():
+        return 0
+    for d in sorted(p for p in ctx.models.iterdir() if p.is_dir()):
+        curves = F.model_curves(d)
+        if curves:
+            F.training_curves(d.name, curves, fig_dir / f"training_{d.name}.png", dpi)
+            n += 1
+    if n == 0:
+        log.warning("no training curves found under %s/*/plots", ctx.models)
+    return n
+
+
+def previews(ctx: Context, name: str, extra: Mapping[str, Any], out_dir: Path, count: int, seconds: float,
+             render: Callable[..., Path] | None = None) -> list[Path]:
+    """Render `count` clips of a set side by side: ground truth | generated | mismatched ground truth."""
+    if render is None:
+        from pipeline.render import render
+    # audio take -> the motion of another take of its style (played with this audio)
+    pairs = {d.take: m for m, d in S.mismatched_pairs(ctx.gt_clips(), ctx.gt_clips())}
+    done, seen = [], set()
+    for g in sorted(extra["gen"], key=lambda m: (m.take or "", m.meta.get("seed", 0), m.name)):
+        if len(done) >= count:
+            break
+        if not g.take or g.take in seen:
+            continue
+        seen.add(g.take)
+        gt = ctx.gt_clip(g.take)
+        panels, labels = [gt.path, g.path], ["ground truth", "generated"]
+        if g.take in pairs:
+            panels.append(pairs[g.take].path)
+            labels.append("mismatched")
+        stem = f"{name}_{g.name}"
+        done.append(render(panels, out_dir / f"{stem}.mp4", wav=g.wav, gif=out_dir / f"{stem}.gif", labels=labels,
+                           seconds=seconds))
+    return done
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The stage
+# ----------------------------------------------------------------------------------------------------------
+
+def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
+        model_figures: Callable[[Context, Path, Path], None] | None = None) -> dict[str, Any]:
+    """Compute everything and write it under paths.reports; returns the metrics."""
+    ctx = Context(cfg)
+    reports = Path(cfg["paths"]["reports"])
+    dpi = int(ctx.ecfg["figures"]["dpi"])
+    results: dict[str, Any] = {}
+    extras: dict[str, Any] = {}
+    for name in ctx.ecfg["sets"]:
+        results[name], extras[name] = evaluate_set(ctx, name)
+    bad = _undefined(results)
+    if bad:
+        log.warning("undefined metrics (written as null): %s", ", ".join(bad))
+    with atomic_dir(reports / "figures") as fig_dir, atomic_dir(reports / "plots") as plot_dir, \
+            atomic_dir(reports / "previews") as prev_dir:
+        for name in ctx.ecfg["sets"]:
+            set_figures(name, extras[name], fig_dir, plot_dir, dpi)
+        training_figures(ctx, fig_dir, dpi)
+        if model_figures is None:
+            from pipeline.evaluation.model_figures import model_figures
+        model_figures(ctx, fig_dir, plot_dir)
+        pcfg = ctx.ecfg["previews"]
+        for name in ctx.ecfg["sets"]:
+            previews(ctx, name, extras[name], prev_dir, int(pcfg.get(name, 0)), float(pcfg["seconds"]), render)
+        text = json.dumps(to_json_value(results), indent=2, allow_nan=False) + "\n"
+        with atomic_path(reports / "metrics.json") as tmp:
+            tmp.write_text(text)
+    log.info("wrote %s", reports / "metrics.json")
+    return results
+
+
+@entry_point
+def main(argv: Sequence[str] | None = None) -> None:
+    """`python -m pipeline.evaluate [key=value ...]`: the DVC `evaluate` stage."""
+    from omegaconf import OmegaConf
+
+    cfg = load_params(sys.argv[1:] if argv is None else argv)
+    run(OmegaConf.to_container(cfg, resolve=True))
+
+
+if __name__ == "__main__":
+    main()
