@@ -64,11 +64,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     options = options_from_mapping(cfg, sphericity_correction=args.correction, p_adjust=args.adjust,
                                    incomplete=args.incomplete, normality_alpha=args.normality_alpha,
                                    sphericity_alpha=args.sphericity_alpha)
-    runs = load_runs(args.ratings, options)
-    results = analyse(runs, options)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError("--out exists and is not a folder", out)
+    runs = load_runs(args.ratings, options)
+    results = analyse(runs, options)
     names = write_results(results, runs, out)
     log.info("wrote %s to %s", ", ".join(names), out)
 
