@@ -42,3 +42,44 @@ stages:
       - data.fps
     outs:
       - data/processed/features
+
+  simulate_ratings:
+    cmd: python -m analysis.simulate --params params.yaml --out data/ratings/simulated.csv
+    deps:
+      - analysis/simulate.py
+      - analysis/options.py
+      - analysis/errors.py
+    params:
+      - stats.simulate
+    outs:
+      - data/ratings/simulated.csv
+
+  stats:
+    cmd: python -m analysis data/ratings/simulated.csv --out reports/stats --params params.yaml
+    deps:
+      - data/ratings/simulated.csv
+      - analysis/__main__.py
+      - analysis/ratings.py
+      - analysis/anova.py
+      - analysis/art.py
+      - analysis/posthoc.py
+      - analysis/tukey.py
+      - analysis/normality.py
+      - analysis/report.py
+      - analysis/plots.py
+      - analysis/options.py
+      - analysis/errors.py
+    params:
+      - stats.analysis
+    outs:
+      - reports/stats/descriptives.csv
+      - reports/stats/normality.csv
+      - reports/stats/anova.csv
+      - reports/stats/posthoc.csv
+      - reports/stats/selection.csv
+      - reports/stats/excluded.csv
+      - reports/stats/table.csv
+      - reports/stats/table.md
+    plots:
+      - reports/stats/boxplot.png
+      - reports/stats/interaction.png
