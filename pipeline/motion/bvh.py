@@ -8,6 +8,7 @@ has a position channel replaced by that channel's value (as Blender and the ZEGG
 from __future__ import annotations
 
 import argparse
+import functools
 import io
 import logging
 import re
@@ -231,6 +232,91 @@ def _parse_hierarchy(header: str, path: Path):
     )
 
 
+@functools.cache
+def _number_automaton() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Transition tables of a plain-decimal reader ([+-]digits[.digits]) that consumes two bytes per step.
+
+    Per (state, byte pair): the next state, the factor and addend for the running integer mantissa, and
+    how many decimals the pair adds. States: start, sign, integer digits, lone dot, decimals, done, error.
+    """
+    start, sign, integer, dot0, frac, done, error = range(7)
+    n = 7
+    nxt = np.full((n, 256), error, dtype=np.int64)
+    mul = np.ones((n, 256))
+    add = np.zeros((n, 256))
+    dec = np.zeros((n, 256), dtype=np.int64)
+    digits = np.arange(48, 58)
+    for s in (start, sign, integer, dot0, frac):
+        nxt[s, digits] = integer if s in (start, sign, integer) else frac
+        mul[s, digits] = 10.0
+        add[s, digits] = digits - 48
+        dec[s, digits] = 1 if s in (dot0, frac) else 0
+    nxt[start, [43, 45]] = sign
+    nxt[start, 46] = nxt[sign, 46] = dot0
+    nxt[integer, 46] = frac
+    nxt[integer, :33] = nxt[frac, :33] = done  # bytes <= 32 end a number, as in the tokenizer below
+    nxt[done, :] = done
+    nxt[error, :] = error
+    # compose two steps; a pair is read as a little-endian uint16 (first byte low)
+    s = np.arange(n)[:, None, None]
+    b1 = np.arange(256)[None, :, None]
+    b0 = np.arange(256)[None, None, :]
+    s1 = nxt[s, b0]
+    pair_mul = mul[s, b0] * mul[s1, b1]
+    pair_add = add[s, b0] * mul[s1, b1] + add[s1, b1]
+    pair_dec = (dec[s, b0] + dec[s1, b1]).astype(np.uint8)
+    pair_nxt = nxt[s1, b1].astype(np.uint32) << 16
+    return pair_nxt.ravel(), pair_mul.ravel(), pair_add.ravel(), pair_dec.ravel(), done << 16
+
+
+_POW10 = 10.0 ** np.arange(256)
+
+
+def parse_decimal_rows(body: bytes, n_cols: int) -> np.ndarray | None:
+    """Parse rows of plain decimals (n_cols per non-blank line) exactly as float() would; None if not that.
+
+    Vectorised over all numbers at once: a table-driven automaton advances every number two bytes per
+    step. Mantissas stay below 1e15, so the integer mantissa and the power of ten are exact doubles and
+    one division gives the correctly rounded value. Anything else (exponents, nan, long numbers, a
+    wrong count per line) returns None for the caller's slower general path.
+    """
+    a = np.frombuffer(body, dtype=np.uint8)
+    if a.size == 0 or n_cols <= 0:
+        return None
+    blank = a <= 32
+    edges = np.diff(blank.view(np.int8), prepend=np.int8(1), append=np.int8(1)) != 0
+    bounds = np.flatnonzero(edges)
+    starts, ends = bounds[0::2], bounds[1::2]
+    if starts.size == 0 or starts.size % n_cols:
+        return None
+    per_line = np.diff(np.searchsorted(starts, np.flatnonzero(a == 10)), prepend=0, append=starts.size)
+    if (per_line[per_line > 0] != n_cols).any():
+        return None
+    longest = int((ends - starts).max())
+    if longest > 40:  # keeps the decimals counter far from uint8 wrap-around; such numbers are not plain
+        return None
+    padded = np.concatenate([a, np.full(longest + 3, 32, dtype=np.uint8)])
+    pairs = np.ndarray((padded.size - 1,), dtype="<u2", buffer=padded, strides=(1,))
+    nxt, mul, add, dec, done = _number_automaton()
+    mant = np.zeros(starts.size)
+    decimals = np.zeros(starts.size, dtype=np.uint8)
+    state = np.zeros(starts.size, dtype=np.uint32)
+    pos = starts.copy()
+    for _ in range(longest // 2 + 1):
+        i = state | pairs[pos]
+        pos += 2
+        mant *= mul[i]
+        mant += add[i]
+        decimals += dec[i]
+        state = nxt[i]
+    # 10**k is an exact double only up to k = 22
+    if (state != done).any() or mant.max() >= 1e15 or decimals.max() > 22:
+        return None
+    values = mant / _POW10[decimals]
+    np.negative(values, out=values, where=padded[starts] == 45)
+    return values.reshape(-1, n_cols)
+
+
 def _diagnose_motion(lines: list[str], first_line: int, n_channels: int, n_frames: int, path: Path) -> UserError:
     """Slow path, only on failure: find the first bad line of the MOTION block and say what is wrong."""
     frame = 0
@@ -323,17 +409,19 @@ def read_bvh(path: str | Path) -> BVH:
     n_channels = sum(len(c) for c in channels)
     body = raw[pos:]
     motion = None
-    if not body.strip():
+    if not body or body.isspace():
         if n_frames == 0 or n_channels == 0:
             motion = np.zeros((n_frames, n_channels))
     elif n_frames > 0 and n_channels > 0:
-        try:
-            # numpy's C parser: ~3x faster than float() per token; one frame per line
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                motion = np.loadtxt(io.BytesIO(body), dtype=np.float64, comments=None, ndmin=2)
-        except ValueError:
-            motion = None
+        motion = parse_decimal_rows(body, n_channels)
+        if motion is None:
+            # exponents, nan/inf, >15 digits or a malformed block: numpy's C parser (slower), then diagnosis
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    motion = np.loadtxt(io.BytesIO(body), dtype=np.float64, comments=None, ndmin=2)
+            except ValueError:
+                motion = None
         if motion is not None and (motion.shape != (n_frames, n_channels) or not np.isfinite(motion).all()):
             motion = None
     if motion is None:

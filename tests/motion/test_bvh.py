@@ -22,6 +22,7 @@ from pipeline.motion.bvh import (
     bvh_to_local,
     format_values,
     local_to_bvh,
+    parse_decimal_rows,
     read_bvh,
     resample,
     resample_times,
@@ -253,6 +254,41 @@ def test_format_values_fast_path_equals_printf_exactly():
     # values on a 1e-3 grid have no half-way ties, so rounding cannot differ from printf's
     x = np.random.default_rng(4).integers(-10**7, 10**7, (200, 30)) / 1000.0
     assert format_values(x, 6).decode() == "".join(" ".join("%.6f" % v for v in r) + "\n" for r in x)
+
+
+PLAIN_DECIMAL = st.from_regex(r"\A[+-]?[0-9]{1,8}(\.[0-9]{0,7})?\Z") | st.from_regex(r"\A[+-]?\.[0-9]{1,9}\Z")  # <= 15 digits
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    rows=st.integers(1, 4).flatmap(lambda c: st.lists(st.lists(PLAIN_DECIMAL, min_size=c, max_size=c), min_size=1, max_size=5)),
+    sep=st.sampled_from([" ", "  ", "\t", " \t "]),
+    eol=st.sampled_from(["\n", "\r\n", " \n", "\n\n"]),
+    final=st.booleans(),
+)
+def test_fast_number_parser_agrees_with_float(rows, sep, eol, final):
+    text = eol.join(sep.join(r) for r in rows) + (eol if final else "")
+    got = parse_decimal_rows(text.encode(), len(rows[0]))
+    want = np.array([[float(v) for v in r] for r in rows])
+    assert got is not None
+    np.testing.assert_array_equal(got, want)
+    assert np.array_equal(np.signbit(got), np.signbit(want))  # -0 stays -0, as float() reads it
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["1e5 1 2", "nan 1 2", "- 1 2", ". 1 2", "-. 1 2", "1.2.3 1 2", "--1 1 2", "1- 1 2", "0x10 1 2", "1 2",
+     "1 2 3 4", "1234567890123456 1 2", "0.00000000000000000000001 1 2", "1 2 3\n4 5"],
+)
+def test_fast_number_parser_declines_what_it_cannot_read_exactly(text):
+    assert parse_decimal_rows(text.encode(), 3) is None
+
+
+def test_reader_falls_back_for_exponents(tmp_path):
+    path = tmp_path / "exp.bvh"
+    path.write_text(small_text().replace(" 41 ", " 4.1E1 ").replace(" 50 ", " 5e+1 "))
+    b = read_bvh(path)
+    assert b.motion[1, 7] == 41.0 and b.motion[0, 8] == 50.0
 
 
 def test_written_file_layout(tmp_path):
