@@ -3,8 +3,8 @@ the paper's figures and rendered previews.
 
 `python -m pipeline.evaluate [key=value ...]` reads params.yaml and writes, under `paths.reports`:
 - `metrics.json` (for `dvc metrics show`): per output set (`heldout`, `unseen`) the distances fd_raw,
-  fd_kinetic, hellinger_speed, hellinger_accel (with `_gt`: the same distance between the two halves of the
-  ground truth, the sampling floor), beat_align (with `_gt` and `beat_align_mismatched_gt`: ground-truth motion
+  fd_kinetic, hellinger_speed, hellinger_accel (with `_gt`: the same distance from the other real takes of the
+  same styles, what real motion not made for this audio scores), beat_align (with `_gt` and `beat_align_mismatched_gt`: ground-truth motion
   against another take's audio), jerk, accel, foot_sliding, diversity (across seeds; `_gt` across takes of a
   style); for `heldout` the style-following correlations style_corr_<statistic> (with `_gt`: example vs the
   ground truth of the audio's take, where that is another take); for `unseen` oration_recognized,
@@ -225,8 +225,11 @@ def evaluate_set(ctx: Context, name: str) -> tuple[dict[str, Any], dict[str, Any
         raise UserError("no output's audio is a take of the corpus: nothing to compare with",
                         set_dir / "manifest.csv")
     ref = [ctx.gt_clip(t) for t in ref_takes]
-    log.info("set %s: %d generated clips against %d ground-truth takes", name, len(gen), len(ref))
-    metrics = S.set_metrics(gen, ref, ctx.onsets, ctx.mean, ctx.std, ctx.ecfg, _group_key, ctx.gt_clips())
+    styles = {r.style for r in ref}
+    others = [c for c in ctx.gt_clips() if c.style in styles and c.take not in ref_takes]
+    log.info("set %s: %d generated clips against %d ground-truth takes (%d other takes as the reference)",
+             name, len(gen), len(ref), len(others))
+    metrics = S.set_metrics(gen, ref, ctx.onsets, ctx.mean, ctx.std, ctx.ecfg, _group_key, ctx.gt_clips(), others)
     extra: dict[str, Any] = {"rows": rows, "gen": gen, "ref": ref, "plot_rows": [], "oration_rows": []}
     if name == ctx.ecfg["heldout_set"]:
         m, plot_rows = style_following(ctx, rows, gen)
@@ -319,6 +322,8 @@ def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
     dpi = int(ctx.ecfg["figures"]["dpi"])
     results: dict[str, Any] = {}
     extras: dict[str, Any] = {}
+    for name in ctx.ecfg["sets"]:  # every input checked before any long computation
+        read_output_manifest(ctx.outputs / name, ctx.gt)
     for name in ctx.ecfg["sets"]:
         results[name], extras[name] = evaluate_set(ctx, name)
     bad = _undefined(results)
@@ -348,7 +353,19 @@ def main(argv: Sequence[str] | None = None) -> None:
     from omegaconf import OmegaConf
 
     cfg = load_params(sys.argv[1:] if argv is None else argv)
-    run(OmegaConf.to_container(cfg, resolve=True))
+    run(OmegaConf.to_container(with_defaults(cfg), resolve=True))
+
+
+def with_defaults(cfg: Any) -> Any:
+    """params.yaml with conf/evaluate and conf/generate defaults beneath the keys it lacks (the model figures
+    generate through the generate stage's configuration)."""
+    from omegaconf import OmegaConf
+
+    from pipeline.config import CONF_DIR
+
+    base = OmegaConf.create({"generate": OmegaConf.load(CONF_DIR / "generate" / "default.yaml"),
+                             "evaluate": OmegaConf.load(CONF_DIR / "evaluate" / "default.yaml")})
+    return OmegaConf.merge(base, cfg)
 
 
 if __name__ == "__main__":

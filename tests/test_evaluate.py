@@ -170,6 +170,8 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     cfg["paths"] = {"processed": str(processed), "models": str(models), "outputs": str(outputs),
                     "reports": str(root / "reports")}
     cfg["data"]["raw_dir"] = str(raw)
+    # Small FD windows keep the eigen-decompositions cheap on tiny clips (the stage default is 30 x 17 dims).
+    cfg["evaluate"]["fd"].update(window=10, stride=5, frame_components=4)
     cfg["evaluate"]["figures"].update(pca_window_s=1.0, pc_demo_seconds=1.5)
     cfg["evaluate"]["previews"].update(heldout=1, unseen=1, seconds=0.5)
     cfg["evaluate"]["style_probe"]["min_gt_corr"] = 0.5

@@ -187,7 +187,9 @@ def read_curves(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     x = table[step_col].to_numpy() if step_col is not None else np.arange(len(table))
     out = {}
     for col in table.columns:
-        if col == step_col or str(col).split("/")[-1].lower() in ("step", "iteration", "timestamp", "time", "lr"):
+        base = str(col).split("/")[-1].lower()
+        # schedules and bookkeeping, not loss terms
+        if col == step_col or base in ("step", "iteration", "timestamp", "time", "lr") or base.endswith("_weight"):
             continue
         y = table[col].to_numpy(dtype=np.float64)
         keep = np.isfinite(y)

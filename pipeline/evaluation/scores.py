@@ -1,8 +1,9 @@
 """Distribution, timing and quality metrics of one output set against its ground truth.
 
-Every distance also gets a ground-truth reference `<name>_gt`: the same distance between the first and the
-second half of every ground-truth clip (what sampling noise alone gives: a perfect generator would score about
-this). Per-clip scores (beat alignment, jerk, foot sliding) get the ground truth's own value as `<name>_gt`;
+Every distance also gets a ground-truth reference `<name>_gt`: the same distance between other real takes of
+the same styles (the training takes) and the reference clips, i.e. what real motion of the right styles but
+not of this audio scores; where no other take exists, between the first and second halves of the reference
+clips. Per-clip scores (beat alignment, jerk, foot sliding) get the ground truth's own value as `<name>_gt`;
 beat alignment also the mismatched ground truth (a take's motion against another take's audio).
 """
 from __future__ import annotations
@@ -172,14 +173,15 @@ def gt_diversity(ref: Sequence[Motion]) -> float:
 
 def set_metrics(gen: Sequence[Motion], ref: Sequence[Motion], onsets: Onsets, mean: np.ndarray, std: np.ndarray,
                 cfg: Mapping[str, Any], group_key: Callable[[Motion], Any],
-                donors: Sequence[Motion] | None = None) -> dict[str, Any]:
+                donors: Sequence[Motion] | None = None, others: Sequence[Motion] | None = None) -> dict[str, Any]:
     """Every distribution and per-clip metric of generated clips `gen` against ground-truth clips `ref`;
-    mismatched audio comes from `donors` (default: `ref`)."""
+    mismatched audio comes from `donors` (default: `ref`), the distances' references from `others` (other real
+    takes of the same styles; default: the halves of `ref`)."""
     fps = 1.0 / ref[0].dt
     seg = max(4, int(round(float(cfg["kinetic_segment_s"]) * fps)))
     bins = int(cfg["hist_bins"])
-    ref_a, ref_b = halves(ref)
-    out: dict[str, Any] = {"n_clips": len(gen), "n_gt_clips": len(ref)}
+    ref_a, ref_b = (list(others), list(ref)) if others else halves(ref)
+    out: dict[str, Any] = {"n_clips": len(gen), "n_gt_clips": len(ref), "n_gt_reference_clips": len(others or [])}
     out["fd_raw"] = fd_raw(gen, ref, mean, std, cfg["fd"])
     out["fd_raw_gt"] = fd_raw(ref_a, ref_b, mean, std, cfg["fd"])
     out["fd_kinetic"] = fd_kinetic(gen, ref, seg)
