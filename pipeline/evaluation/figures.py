@@ -83,13 +83,18 @@ def distributions(samples: Mapping[str, np.ndarray], xlabel: str, title: str, pa
 def hand_trajectories(tracks: Mapping[str, np.ndarray], title: str, path: Path, dpi: int = 110) -> Path:
     """Wrist trajectories relative to the hips in a frontal view: per label an array (F, 2, 3) of both wrists."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(tracks), figsize=(3.6 * len(tracks), 4.2), sharex=True, sharey=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(tracks), figsize=(3.6 * len(tracks), 4.2), squeeze=False)
+    pts = np.concatenate([t[..., :2].reshape(-1, 2) for t in tracks.values()] + [np.zeros((1, 2))])
+    centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
+    half = 0.55 * max(np.ptp(pts, axis=0).max(), 1.0)
     for ax, (label, t) in zip(axes[0], tracks.items()):
+        # x as seen from the front: the character's left hand (red) appears on the viewer's right
         for k, colour in ((0, (0.80, 0.29, 0.33)), (1, (0.18, 0.49, 0.67))):
             ax.plot(t[:, k, 0], t[:, k, 1], color=colour, linewidth=0.8, alpha=0.9)
         ax.plot([0], [0], "k+", markersize=10)
         ax.set_title(label, fontsize=9)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_aspect("equal")
         ax.set_xlabel("lateral (cm)")
     axes[0][0].set_ylabel("height above the hips (cm)")
@@ -141,7 +146,7 @@ def hand_height_by_style(gt: Mapping[str, float], unseen: str, generated: float,
     """Ground-truth mean hand height of every style, the unseen one marked, beside its generated value."""
     plt = _pyplot()
     items = sorted(gt.items(), key=lambda kv: kv[1])
-    labels = [k for k, _ in items] + [f"{unseen}\n(generated)"]
+    labels = [k if k != unseen else f"{k}\n(ground truth)" for k, _ in items] + [f"{unseen}\n(generated)"]
     values = [v for _, v in items] + [generated]
     colours = ["0.6" if k != unseen else (0.55, 0.35, 0.7) for k, _ in items] + [(0.18, 0.49, 0.67)]
     fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(values) + 2), 3.8))
