@@ -378,10 +378,19 @@ def generate_from_config(cfg: DictConfig) -> list[Path]:
     return paths
 
 
+def set_threads(threads: int | None) -> None:
+    """Set torch's intra-op threads (entry points only: it is process-wide)."""
+    if threads is not None:
+        if int(threads) < 1:
+            raise UserError(f"threads must be at least 1, got {threads}")
+        torch.set_num_threads(int(threads))
+
+
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
     """`python -m pipeline.generate key=value ...` (see the module docstring)."""
     cfg = default_config(sys.argv[1:] if argv is None else argv)
+    set_threads(cfg.generate.threads)
     if cfg.generate.batch is not None:
         from pipeline.generation.batch import run_batch
 

@@ -26,6 +26,7 @@ chunk_frames: 512      # frames per chunk of speech encoding and pose decoding (
 precision: fp32        # weights of the recurrent loop: fp32 | bf16
 precision_digits: 6    # decimals in the output BVH
 device: cpu
+threads: null         # torch intra-op threads for the CLI and stages (null: torch's default)
 label_window: 512      # frames per training window when building the label table
 # The DVC stages: python -m pipeline.generation.stage set=heldout|unseen
 stage:

@@ -123,7 +123,10 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
     """`python -m pipeline.generation.stage set=heldout|unseen [key=value ...]`."""
+    from pipeline.generate import set_threads
+
     set_name, cfg = stage_config(sys.argv[1:] if argv is None else argv)
+    set_threads(cfg.generate.threads)
     run(set_name, cfg)
 
 

@@ -75,6 +75,15 @@ def save_checkpoint(path: Path, model, skeleton_names=NAMES) -> Path:
     return path
 
 
+@pytest.fixture(scope="session", autouse=True)
+def one_thread():
+    """The tiny model is latency bound: one thread is fastest and immune to a busy machine."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @dataclass
 class Workspace:
     root: Path

@@ -1,0 +1,75 @@
+"""The command line: key=value overrides, outputs, and one-line errors with exit status 2 and no output."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.generate import main
+from pipeline.motion import bvh as bvh_mod
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "pipeline.generate", "threads=1", *args], capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=180)
+
+
+def test_cli_writes_bvh_wav_and_embedding(ws, tmp_path) -> None:
+    out = tmp_path / "talk_happy.bvh"
+    proc = _cli(f"checkpoint={ws.checkpoint}", f"audio={ws.talk}", f"style={ws.happy}", f"out={out}",
+                "temperature=0.5", "seed=4", "frames=10 190", "first_pose=mean")
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["talk_happy.bvh", "talk_happy.npy", "talk_happy.wav"]
+    bvh = bvh_mod.read_bvh(out)
+    assert bvh.n_frames == 180
+
+
+def test_cli_missing_checkpoint_is_one_line_exit_2(ws, tmp_path) -> None:
+    proc = _cli(f"checkpoint={tmp_path / 'nope' / 'checkpoint.pt'}", f"audio={ws.talk}", f"style={ws.happy}",
+                f"out={tmp_path / 'o.bvh'}")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "checkpoint not found" in lines[0] and "nope" in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "o.bvh").exists()
+
+
+@pytest.mark.parametrize("what,args,match", [
+    ("audio", {"audio": "garbage_wav"}, "garbage.wav"),
+    ("bvh", {"style": "garbage_bvh"}, "garbage.bvh"),
+    ("short", {"style": "short"}, "too short"),
+    ("skeleton", {"style": "alien"}, "different skeleton"),
+    ("label", {"style": None}, "unknown style label"),
+    ("option", {"bogus": None}, "unknown option"),
+])
+def test_cli_errors_are_one_line_exit_2_without_outputs(ws, tmp_path, capsys, what, args, match) -> None:
+    out_dir = tmp_path / "out"
+    kv = {"checkpoint": str(ws.checkpoint), "audio": str(ws.talk), "style": str(ws.happy),
+          "out": str(out_dir / "x.bvh")}
+    for key, attr in args.items():
+        kv[key] = "Nobody" if attr is None and key == "style" else ("1" if attr is None else str(getattr(ws, attr)))
+    with pytest.raises(SystemExit) as exc:
+        main([f"{k}={v}" for k, v in kv.items()])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and match in err[0], err
+    assert not out_dir.exists() or not any(out_dir.iterdir())
+
+
+def test_cli_blend_transitions_and_pca(ws, tmp_path) -> None:
+    base = [f"checkpoint={ws.checkpoint}", f"audio={ws.talk}", "seed=2"]
+    main(base + [f"style=[{ws.happy},{ws.sad}]", "weights=[0.7,0.3]", f"out={tmp_path / 'blend.bvh'}"])
+    main(base + [f"style=[{ws.happy},Sad]", "transitions=[0,1.0]", "blend_seconds=0.5",
+                 f"out={tmp_path / 'trans.bvh'}"])
+    main(base + [f"style={ws.happy}", "pca.component=1", "pca.amount=-1.5", f"out={tmp_path / 'pca.bvh'}"])
+    assert np.load(tmp_path / "blend.npy").shape == (ws.model.style_dim,)
+    assert np.load(tmp_path / "trans.npy").shape == (180, ws.model.style_dim)
+    for name in ("blend", "trans", "pca"):
+        assert bvh_mod.read_bvh(tmp_path / f"{name}.bvh").n_frames == 180
