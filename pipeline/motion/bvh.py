@@ -114,7 +114,9 @@ class _Tokens:
         return value
 
 
-def _parse_hierarchy(header: str, path: Path):
+def _parse_hierarchy(
+    header: str, path: Path
+) -> tuple[list[str], np.ndarray, np.ndarray, list[list[str]], dict[int, np.ndarray]]:
     """Parse the HIERARCHY block into names, parents, offsets, channels and End Sites."""
     toks = _Tokens(header, path)
     first = toks.peek()
@@ -366,6 +368,8 @@ def read_bvh(path: str | Path) -> BVH:
     """Read a BVH file (any hierarchy, channel layout and line endings); UserError on malformed input."""
     path = Path(path)
     raw = _read_bytes(path)
+    if raw.startswith(b"\xef\xbb\xbf"):  # UTF-8 byte-order mark, as some Windows tools write
+        raw = raw[3:]
     m = _MOTION_RE.search(raw)
     if m is None:
         if not raw.lstrip()[:9].upper().startswith(b"HIERARCHY"):

@@ -162,7 +162,8 @@ def test_reads_hand_written_file(tmp_path):
 
 @pytest.mark.parametrize(
     "variant",
-    ["crlf", "spaces", "tabs_between_values", "no_final_newline", "blank_lines", "lowercase_site", "brace_on_line"],
+    ["crlf", "spaces", "tabs_between_values", "no_final_newline", "blank_lines", "lowercase_site", "brace_on_line",
+     "bom", "signs_and_bare_dots"],
 )
 def test_reads_formatting_variants(tmp_path, variant):
     text = small_text()
@@ -179,6 +180,10 @@ def test_reads_formatting_variants(tmp_path, variant):
         text = text.replace("MOTION\n", "\nMOTION\n\n").replace("\tJOINT Leg", "\n\tJOINT Leg")
     elif variant == "lowercase_site":
         text = text.replace("End Site", "End site")
+    elif variant == "bom":
+        text = "\ufeff" + text
+    elif variant == "signs_and_bare_dots":
+        text = text.replace(" 90 ", " +90. ").replace("1.5 91", "1.50 +091").replace(" 8.5 ", " 008.500 ")
     elif variant == "brace_on_line":
         text = text.replace("ROOT Hips\n{", "ROOT Hips {").replace("Leg\n\t{", "Leg {")
     ref = tmp_path / "ref.bvh"
