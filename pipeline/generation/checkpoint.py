@@ -15,7 +15,7 @@ from pipeline.motion.skeleton import Skeleton
 
 log = logging.getLogger(__name__)
 
-REQUIRED_KEYS = ("model", "model_cfg", "skeleton")
+REQUIRED_KEYS = ("model", "skeleton")
 
 
 @dataclass
@@ -26,6 +26,21 @@ class Loaded:
     skeleton: Skeleton
     model_cfg: dict[str, Any]
     path: Path
+
+
+def model_config(ckpt: dict[str, Any]) -> dict[str, Any]:
+    """The model config with n_joints, audio_dim and dt, from either checkpoint layout.
+
+    docs/ARCHITECTURE.md puts them all in `model_cfg`; pipeline.train writes the model node as
+    `model_config` with n_joints, audio_dim and dt beside it at the top level.
+    """
+    if "model_cfg" in ckpt:
+        return dict(ckpt["model_cfg"])
+    cfg = dict(ckpt["model_config"])
+    for key in ("n_joints", "audio_dim", "dt"):
+        if key in ckpt:
+            cfg[key] = ckpt[key]
+    return cfg
 
 
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loaded:
@@ -39,10 +54,11 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
         ckpt = torch.load(path, map_location=device, weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt or foreign file
         raise UserError(f"cannot read checkpoint ({str(err).splitlines()[0][:120]})", path) from None
-    if not isinstance(ckpt, dict) or any(k not in ckpt for k in REQUIRED_KEYS):
+    if not isinstance(ckpt, dict) or any(k not in ckpt for k in REQUIRED_KEYS) or not (
+            "model_cfg" in ckpt or "model_config" in ckpt):
         have = sorted(ckpt) if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise UserError(f"not a ZeroEGGS checkpoint: needs keys {list(REQUIRED_KEYS)}, has {have}", path)
-    cfg = dict(ckpt["model_cfg"])
+        raise UserError(f"not a ZeroEGGS checkpoint: needs model, model_cfg, skeleton; has {have}", path)
+    cfg = model_config(ckpt)
     sk = ckpt["skeleton"]
     skeleton = Skeleton(list(sk["names"]), np.asarray(sk["parents"]), np.asarray(sk["offsets"], dtype=np.float64))
     try:

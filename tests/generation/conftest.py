@@ -65,13 +65,17 @@ def write_speech(path: Path, seconds: float, seed: int, sr: int = 16000) -> Path
     return path
 
 
-def save_checkpoint(path: Path, model, skeleton_names=NAMES) -> Path:
-    """A checkpoint in the layout of docs/ARCHITECTURE.md (only what generation reads, plus iteration)."""
+def save_checkpoint(path: Path, model, layout: str = "architecture") -> Path:
+    """A checkpoint as docs/ARCHITECTURE.md describes it, or as pipeline.train writes it ("train")."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"model": model.state_dict(),
-                "model_cfg": {**TINY, "n_joints": len(NAMES), "audio_dim": 81, "dt": 1.0 / 60.0},
-                "skeleton": {"names": list(skeleton_names), "parents": PARENTS.tolist(), "offsets": OFFSETS.tolist()},
-                "iteration": 0}, path)
+    skeleton = {"names": list(NAMES), "parents": PARENTS.tolist(), "offsets": OFFSETS.tolist()}
+    if layout == "architecture":
+        ckpt = {"model": model.state_dict(), "skeleton": skeleton, "iteration": 0,
+                "model_cfg": {**TINY, "n_joints": len(NAMES), "audio_dim": 81, "dt": 1.0 / 60.0}}
+    else:
+        ckpt = {"model": model.state_dict(), "iteration": 0, "model_config": dict(TINY), "n_joints": len(NAMES),
+                "audio_dim": 81, "dt": 1.0 / 60.0, "skeleton": {**skeleton, "fps": 60.0}}
+    torch.save(ckpt, path)
     return path
 
 

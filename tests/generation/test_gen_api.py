@@ -194,3 +194,15 @@ def test_bad_audio_and_checkpoint_are_user_errors(gen, ws, tmp_path) -> None:
         Generator(cfg=default_config([f"checkpoint={bad}"]))
     with pytest.raises(UserError, match="style embedding has shape"):
         gen.generate(ws.talk, np.zeros(3))
+
+
+def test_checkpoint_as_train_writes_it_gives_the_same_take(gen, ws, tmp_path) -> None:
+    from pipeline.generate import Generator, default_config
+
+    from conftest import save_checkpoint
+
+    path = save_checkpoint(tmp_path / "m" / "checkpoint.pt", ws.model, layout="train")
+    other = Generator(cfg=default_config([f"checkpoint={path.parent}"]))  # a folder means its checkpoint.pt
+    a = other.generate(ws.talk, str(ws.happy), seed=4)[0]
+    b = gen.generate(ws.talk, str(ws.happy), seed=4)[0]
+    np.testing.assert_array_equal(a.pose, b.pose)
