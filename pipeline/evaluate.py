@@ -26,6 +26,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from pipeline import metrics as M
 from pipeline.cli import entry_point
 from pipeline.config import load_params
 from pipeline.errors import UserError
@@ -152,9 +153,9 @@ def style_following(ctx: Context, rows: Sequence[Mapping[str, Any]], gen: Sequen
             for name in probes.measurable:
                 probe = probes.probes[name]
                 ex_p, out_p = probe.predict(ex_desc), probe.predict(out_desc)
-                corr[name] = SF.M.pearson(ex_p, out_p)
+                corr[name] = M.pearson(ex_p, out_p)
                 if len(other) >= 2:
-                    corr_gt[name] = SF.M.pearson(probe.predict([ex_desc[i] for i in other]),
+                    corr_gt[name] = M.pearson(probe.predict([ex_desc[i] for i in other]),
                                                  probe.predict([gt_desc[i] for i in other]))
                 plot_rows += [{"clip": g.name, "style": e.style or "", "statistic": f"param:{name}",
                                "example": float(a), "generated": float(b)}
@@ -293,7 +294,10 @@ def previews(ctx: Context, name: str, extra: Mapping[str, Any], out_dir: Path, c
     # audio take -> the motion of another take of its style (played with this audio)
     pairs = {d.take: m for m, d in S.mismatched_pairs(ctx.gt_clips(), ctx.gt_clips())}
     done, seen = [], set()
-    for g in sorted(extra["gen"], key=lambda m: (m.take or "", m.meta.get("seed", 0), m.name)):
+    # Prefer clips styled by another take's example (the zero-shot case) over the audio's own motion.
+    order = sorted(extra["gen"], key=lambda m: (m.meta.get("style_take") == m.take, m.take or "",
+                                                m.meta.get("seed", 0), m.name))
+    for g in order:
         if len(done) >= count:
             break
         if not g.take or g.take in seen:
