@@ -2,13 +2,16 @@
 the paper's figures and rendered previews.
 
 `python -m pipeline.evaluate [key=value ...]` reads params.yaml and writes, under `paths.reports`:
-- `metrics.json` (for `dvc metrics show`): per output set (`heldout`, `unseen`) the distances fd_raw,
-  fd_kinetic, hellinger_speed, hellinger_accel (with `_gt`: the same distance from the other real takes of the
-  same styles, what real motion not made for this audio scores), beat_align (with `_gt` and `beat_align_mismatched_gt`: ground-truth motion
-  against another take's audio), jerk, accel, foot_sliding, diversity (across seeds; `_gt` across takes of a
-  style); for `heldout` the style-following correlations style_corr_<statistic> (with `_gt`: example vs the
-  ground truth of the audio's take, where that is another take); for `unseen` oration_recognized,
-  oration_hand_height, oration_gt_hand_height and highest_training_style_hand_height.
+- `metrics.json` (for `dvc metrics show`), per output set (`heldout`, `unseen`):
+  fd_raw, fd_kinetic, hellinger_speed, hellinger_accel, each with `_gt`: the same distance from the other
+  real takes of the same styles (what real motion not made for this audio scores);
+  beat_align with `_gt` (the ground truth with its own audio) and `beat_align_mismatched_gt` (ground-truth
+  motion against another take's audio); jerk, accel, foot_sliding with `_gt`; diversity (across seeds) with
+  `_gt` (across takes of a style);
+  for `heldout` the style-following correlations style_corr_<statistic> and style_corr_params (generator
+  parameters), with `_gt`: example against another real take of its style;
+  for `unseen` oration_recognized, oration_hand_height, oration_gt_hand_height,
+  highest_training_style_hand_height and oration_hand_height_distance_to_gt.
 - `figures/*.png`, `plots/*.csv` (data for `dvc plots`), `previews/*.mp4|gif`.
 
 Units: cm, cm/s, cm/s^2, cm/s^3; beat alignment in [0, 1]; Fréchet distances in the squared units of their
@@ -121,6 +124,15 @@ def _group_key(m: Motion) -> tuple:
 # Style following and the unseen style
 # ----------------------------------------------------------------------------------------------------------
 
+def _other_take(ctx: Context, take: str) -> str | None:
+    """The next take after `take` (cyclically) of the same style in the corpus; None if it is the only one."""
+    if not take or take not in ctx.style_of:
+        return None
+    same = sorted(t for t, s in ctx.style_of.items() if s == ctx.style_of[take] and t != take)
+    later = [t for t in same if t > take]
+    return (later or same or [None])[0]
+
+
 def style_following(ctx: Context, rows: Sequence[Mapping[str, Any]], gen: Sequence[Motion]
                     ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Correlation over held-out clips between example and output of every style statistic (and generator
@@ -131,12 +143,19 @@ def style_following(ctx: Context, rows: Sequence[Mapping[str, Any]], gen: Sequen
     metrics: dict[str, Any] = {"n_style_clips": len(gen)}
     for k, r in SF.correlations(ex_desc, out_desc, SF.STYLE_STATS).items():
         metrics[f"style_corr_{k}"] = r
-    # Reference: the example against the real motion of the audio's take, where that is another take.
-    other = [i for i, r in enumerate(rows) if r["audio_take"] and r["audio_take"] != r["style_take"]]
-    gt_desc = {i: SF.descriptors(ctx.gt_clip(rows[i]["audio_take"])) for i in other}
+    # Reference: the example against real motion of the same style from another take: the audio's take where
+    # that is not the example, else the next other take of the example's style in the corpus.
+    other = {}
+    for i, r in enumerate(rows):
+        take = r["audio_take"] if r["audio_take"] and r["audio_take"] != r["style_take"] else \
+            _other_take(ctx, r["style_take"])
+        if take:
+            other[i] = take
+    gt_desc = {i: SF.descriptors(ctx.gt_clip(t)) for i, t in other.items()}
+    idx = sorted(other)
     for k in SF.STYLE_STATS:
-        metrics[f"style_corr_{k}_gt"] = (SF.correlations([ex_desc[i] for i in other], [gt_desc[i] for i in other],
-                                                         [k])[k] if len(other) >= 2 else float("nan"))
+        metrics[f"style_corr_{k}_gt"] = (SF.correlations([ex_desc[i] for i in idx], [gt_desc[i] for i in idx],
+                                                         [k])[k] if len(idx) >= 2 else float("nan"))
 
     plot_rows = [{"clip": g.name, "style": e.style or "", "statistic": k, "example": ed[k], "generated": od[k]}
                  for g, e, ed, od in zip(gen, examples, ex_desc, out_desc) for k in SF.STYLE_STATS]
@@ -154,9 +173,9 @@ def style_following(ctx: Context, rows: Sequence[Mapping[str, Any]], gen: Sequen
                 probe = probes.probes[name]
                 ex_p, out_p = probe.predict(ex_desc), probe.predict(out_desc)
                 corr[name] = M.pearson(ex_p, out_p)
-                if len(other) >= 2:
-                    corr_gt[name] = M.pearson(probe.predict([ex_desc[i] for i in other]),
-                                                 probe.predict([gt_desc[i] for i in other]))
+                if len(idx) >= 2:
+                    corr_gt[name] = M.pearson(probe.predict([ex_desc[i] for i in idx]),
+                                              probe.predict([gt_desc[i] for i in idx]))
                 plot_rows += [{"clip": g.name, "style": e.style or "", "statistic": f"param:{name}",
                                "example": float(a), "generated": float(b)}
                               for g, e, a, b in zip(gen, examples, ex_p, out_p)]

@@ -36,7 +36,8 @@ COMMON = ["n_clips", "n_gt_clips", "fd_raw", "fd_kinetic", "hellinger_speed", "h
           "beat_align_mismatched_gt", "jerk", "foot_sliding", "diversity"]
 WITH_GT = ["fd_raw", "fd_kinetic", "hellinger_speed", "hellinger_accel", "beat_align", "jerk", "foot_sliding",
            "diversity"]
-HELDOUT = ["style_corr_hand_height", "style_corr_sway", "style_corr_hand_radius", "style_corr_hand_spread"]
+HELDOUT = ["style_corr_hand_height", "style_corr_sway", "style_corr_hand_radius", "style_corr_hand_spread",
+           "style_corr_hand_height_gt", "style_corr_sway_gt"]
 UNSEEN = ["oration_recognized", "oration_hand_height", "oration_gt_hand_height",
           "highest_training_style_hand_height"]
 
