@@ -1,0 +1,573 @@
+"""The synthetic corpus (`synthesize` stage): speech-like audio and 75-joint gesture motion timed to it.
+
+`python -m pipeline.data.synthetic [key=value ...]` reads params.yaml (`synth`, `data.raw_dir`,
+`data.styles`, `seed`) and writes, atomically, `data/raw/synthetic/`: `NNN_Style_K_x_1_0.bvh` (60 fps) and
+`.wav` (48 kHz mono, 16 bit) pairs, `info.csv` (the real dataset's columns that matter) and
+`style_params.json` (every generator parameter per style and per take, the stroke times and the measured
+hand height, spread and sway of every take, so that evaluation can check that generated motion follows them).
+
+The motion is built from a few signals, all vectorised over frames:
+- beat strokes: a fast move of one or both hands to an apex and a slower return, the apex a fixed lag
+  after a stressed syllable's onset (the hit is a hand-speed minimum, which is what beat metrics detect);
+- a speech/pause envelope: hands at the style's hold position while speaking, lower and closer in pauses;
+- body sway (hips, short period so a 4 s example shows a whole cycle), bounce, and idle noise;
+- posture: spine lean, head pitch and tilt, shoulder shrug, finger curl.
+Hands are placed by analytic two-bone IK at targets given in cm in the chest's ground frame, so the hold
+height and spread of a style are what its parameters say (the order of shoulder rotations cannot make raised
+hands drift apart); legs are solved the same way to ankles fixed on the ground (feet planted).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import soundfile as sf
+from omegaconf import DictConfig, OmegaConf
+from scipy.ndimage import gaussian_filter1d
+from tqdm import tqdm
+
+from pipeline.cli import entry_point
+from pipeline.config import load_params
+from pipeline.data.speech_synth import SpeechEvents, synthesize_speech
+from pipeline.data.zeggs_skeleton import standing_hips_height, toe_radius, zeggs_skeleton
+from pipeline.errors import UserError
+from pipeline.io import atomic_dir
+from pipeline.motion import rotations as rot
+from pipeline.motion.bvh import local_to_bvh, write_bvh
+from pipeline.motion.skeleton import Skeleton
+
+log = logging.getLogger(__name__)
+
+STYLE_KEYS = (
+    "hand_height", "hand_spread", "hand_forward", "pause_drop", "stroke_amp", "stroke_dur", "stroke_prob",
+    "stroke_dir", "two_hand", "lean", "head_pitch", "head_roll", "head_look", "nod", "shake", "sway_amp",
+    "sway_period", "sway_yaw", "bob", "idle_amp", "idle_freq", "finger_curl", "finger_open", "shrug",
+    "elbow_out", "stance",
+)
+# Parameters that a per-take draw may not push below these values.
+_FLOORS = {"stroke_amp": 0.0, "stroke_dur": 0.12, "sway_amp": 0.0, "sway_period": 0.8, "sway_yaw": 0.0,
+           "bob": 0.0, "finger_curl": 0.0, "hand_spread": 8.0}
+_UP = np.array([0.0, 1.0, 0.0])
+_FORWARD = np.array([0.0, 0.0, 1.0])
+_PALM = np.array([0.0, -1.0, 0.0])  # palm normal of both hands in the T-pose
+
+
+# ------------------------------------------------------------------------------------------ rotations (F, 3, 3)
+
+
+def _rot_axis(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (F, 3, 3) about a fixed unit `axis` by `angle` (F,) radians (Rodrigues)."""
+    x, y, z = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def _rx(a: np.ndarray) -> np.ndarray:
+    return _rot_axis(np.array([1.0, 0.0, 0.0]), a)
+
+
+def _ry(a: np.ndarray) -> np.ndarray:
+    return _rot_axis(np.array([0.0, 1.0, 0.0]), a)
+
+
+def _rz(a: np.ndarray) -> np.ndarray:
+    return _rot_axis(np.array([0.0, 0.0, 1.0]), a)
+
+
+def _apply(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """m (F, 3, 3) applied to v (F, 3) or (3,)."""
+    return np.einsum("fij,fj->fi", m, np.broadcast_to(v, m.shape[:-1]))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+def _frame(direction: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Orthonormal frames (columns: direction, normal made orthogonal to it, their cross product)."""
+    d = _unit(direction)
+    n = _unit(normal - np.sum(normal * d, axis=-1, keepdims=True) * d)
+    return np.stack([d, n, np.cross(d, n)], axis=-1)
+
+
+def _soft_limit(x: np.ndarray, knee: float, limit: float) -> np.ndarray:
+    """Identity below `knee`, then bending smoothly (C1) towards `limit`."""
+    span = limit - knee
+    return np.where(x < knee, x, knee + span * np.tanh((x - knee) / span))
+
+
+def two_bone_ik(
+    root: np.ndarray, target: np.ndarray, pole: np.ndarray, a: float, b: float, reach: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Middle-joint and end positions (F, 3) of a two-bone chain of lengths a, b from `root` towards `target`.
+
+    The chain bends in the plane of root, target and the `pole` point; the target distance is limited
+    smoothly to reach[1] x (a + b) (from reach[0] x (a + b) on) so that the chain never locks straight.
+    """
+    d = target - root
+    c = np.linalg.norm(d, axis=-1)
+    u = d / np.maximum(c, 1e-9)[:, None]
+    c = _soft_limit(c, reach[0] * (a + b), reach[1] * (a + b))
+    c = np.maximum(c, abs(a - b) + 0.05 * (a + b))
+    cos_a = np.clip((a * a + c * c - b * b) / (2.0 * a * c), -1.0, 1.0)
+    sin_a = np.sqrt(1.0 - cos_a**2)
+    pv = pole - root
+    v = _unit(pv - np.sum(pv * u, axis=-1, keepdims=True) * u)
+    middle = root + a * (cos_a[:, None] * u + sin_a[:, None] * v)
+    return middle, root + c[:, None] * u
+
+
+# ------------------------------------------------------------------------------------------------- signals
+
+
+def smooth_noise(rng: np.random.Generator, n: int, freq: float, fps: float, size: int = 1) -> np.ndarray:
+    """Band-limited noise (n, size), unit standard deviation, changing at about `freq` Hz."""
+    sigma = max(fps / (2.0 * np.pi * max(freq, 1e-3)), 0.5)
+    pad = int(4 * sigma) + 1
+    white = rng.standard_normal((n + 2 * pad, size))
+    # A Gaussian filter of white noise has std 1 / sqrt(2 sqrt(pi) sigma); undo that.
+    out = gaussian_filter1d(white, sigma, axis=0, mode="wrap") * np.sqrt(2.0 * np.sqrt(np.pi) * sigma)
+    return out[pad:pad + n]
+
+
+def stroke_kernel(t: np.ndarray, rise: float, hold: float, fall: float) -> np.ndarray:
+    """Stroke profile over time t (s) from its start: a smooth rise to 1 (`rise` s), a hold, a smooth return."""
+    up = np.sin(0.5 * np.pi * np.clip(t / rise, 0.0, 1.0)) ** 2
+    down = np.cos(0.5 * np.pi * np.clip((t - rise - hold) / fall, 0.0, 1.0)) ** 2
+    return np.where((t <= 0.0) | (t >= rise + hold + fall), 0.0, np.where(t < rise, up, down))
+
+
+def stroke_timing(params: Mapping[str, Any], motion: Mapping[str, Any]) -> tuple[float, float, float]:
+    """(rise, hold, fall) durations of a stroke in seconds: stroke_dur split at stroke_apex_frac, plus the hold."""
+    dur = float(params["stroke_dur"])
+    return motion["stroke_apex_frac"] * dur, float(motion["stroke_hold_s"]), (1.0 - motion["stroke_apex_frac"]) * dur
+
+
+def plan_strokes(
+    events: SpeechEvents, params: Mapping[str, Any], motion: Mapping[str, Any], rng: np.random.Generator
+) -> np.ndarray:
+    """Strokes (N, 4): apex time (s, the middle of the hold), right hand (0/1), left hand (0/1), amplitude."""
+    rise, hold, fall = stroke_timing(params, motion)
+    lag = float(motion["stroke_lag_s"])
+    gap = float(motion["stroke_min_gap"]) * (rise + hold + fall)
+    last = np.array([-np.inf, -np.inf])
+    rows = []
+    for onset in events.onset[events.stress]:
+        if rng.random() >= params["stroke_prob"]:
+            continue
+        apex = onset + lag
+        if rng.random() < params["two_hand"]:
+            hands = np.array([1.0, 1.0])
+        else:
+            hands = np.array([1.0, 0.0]) if rng.random() < 0.5 else np.array([0.0, 1.0])
+        start = apex - rise - 0.5 * hold
+        busy = (hands > 0) & (start - last < gap)
+        hands[busy] = 0.0
+        if not hands.any():
+            continue
+        last[hands > 0] = start
+        rows.append((apex, hands[0], hands[1], float(rng.uniform(0.8, 1.2))))
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 4)
+
+
+def stroke_signals(strokes: np.ndarray, t: np.ndarray, timing: tuple[float, float, float]) -> np.ndarray:
+    """Per-hand stroke activation (F, 2) (right, left), softly limited so that overlaps stay near 1."""
+    if strokes.size == 0:
+        return np.zeros((t.size, 2))
+    rise, hold, fall = timing
+    start = strokes[:, 0] - rise - 0.5 * hold
+    k = stroke_kernel(t[:, None] - start[None, :], rise, hold, fall) * strokes[None, :, 3]
+    s = k @ strokes[:, 1:3]
+    return s / (1.0 + (s / 1.6) ** 4) ** 0.25
+
+
+def activity_envelope(events: SpeechEvents, t: np.ndarray, smooth_s: float, fps: float) -> np.ndarray:
+    """1 while a phrase is spoken, 0 in pauses, smoothed (F,)."""
+    inside = np.zeros(t.size)
+    for start, end in events.phrases:
+        inside[(t >= start) & (t < end)] = 1.0
+    return np.clip(gaussian_filter1d(inside, smooth_s * fps, mode="nearest"), 0.0, 1.0)
+
+
+def phrase_offsets(events: SpeechEvents, t: np.ndarray, rng: np.random.Generator, cm: float, fps: float) -> np.ndarray:
+    """A small hold-position change per phrase (F, 2, 3) (per hand), smoothed across phrase boundaries."""
+    n = len(events.phrases)
+    draws = rng.normal(0.0, cm, (n + 1, 2, 3))
+    idx = np.searchsorted(events.phrases[:, 0], t, side="right") if n else np.zeros(t.size, dtype=int)
+    return gaussian_filter1d(draws[idx], 0.3 * fps, axis=0, mode="nearest")
+
+
+# -------------------------------------------------------------------------------------------------- a take
+
+
+@dataclass
+class Take:
+    """One generated take: local rotations (F, J, 4), local positions (F, J, 3), strokes and measurements."""
+
+    quats: np.ndarray
+    positions: np.ndarray
+    strokes: np.ndarray
+    measured: dict[str, float]
+
+
+def _curl_axis(child_offset: np.ndarray) -> np.ndarray:
+    """Axis that flexes a finger (or the wrist) whose bone points along `child_offset` towards the palm."""
+    return _unit(np.cross(_unit(child_offset), _PALM))
+
+
+def generate_motion(
+    skel: Skeleton,
+    params: Mapping[str, Any],
+    events: SpeechEvents,
+    n_frames: int,
+    fps: float,
+    motion: Mapping[str, Any],
+    rng: np.random.Generator,
+) -> Take:
+    """Motion of one take of the style `params`, timed to the speech `events` (all draws from `rng`)."""
+    names = list(skel.names)
+    J = len(names)
+    ix = {n: i for i, n in enumerate(names)}
+    off = skel.offsets
+    parents = skel.parents
+    F = n_frames
+    t = np.arange(F) / fps
+    deg = np.pi / 180.0
+    idle = float(params["idle_amp"])
+    ifreq = float(params["idle_freq"])
+
+    strokes = plan_strokes(events, params, motion, rng)
+    s_hand = stroke_signals(strokes, t, stroke_timing(params, motion))  # (F, 2): right, left
+    s_any = np.clip(s_hand.max(axis=1), 0.0, 1.0)
+    act = activity_envelope(events, t, float(motion["activity_smooth_s"]), fps)
+
+    # Hips: sway (lateral and fore-aft ellipse), yaw with the sway, bounce at twice the rate, dips on strokes.
+    hips_h = standing_hips_height(skel, float(motion["knee_reach"]))
+    w = 2.0 * np.pi / float(params["sway_period"])
+    phase = rng.uniform(0.0, 2.0 * np.pi, 3)
+    sway = np.sin(w * t + phase[0])
+    amp = float(params["sway_amp"])
+    bob = float(params["bob"])
+    hips_pos = np.stack(
+        [
+            amp * sway + 0.3 * idle * smooth_noise(rng, F, 0.3 * ifreq, fps)[:, 0],
+            # Bounce only dips below the standing height, so that the knees never have to straighten.
+            hips_h - bob * (0.5 + 0.5 * np.sin(2.0 * w * t + phase[1])) - bob * motion["bob_stroke"] * s_any,
+            # A quarter period behind the lateral sway: the hips circle, at a nearly constant speed.
+            motion["sway_fore_aft"] * amp * np.cos(w * t + phase[0]),
+        ],
+        axis=1,
+    )
+    hips_yaw = float(params["sway_yaw"]) * deg * np.cos(w * t + phase[0]) + idle * deg * smooth_noise(rng, F, 0.3 * ifreq, fps)[:, 0]
+    hips_roll = 0.6 * amp * deg * sway
+    local = np.tile(np.eye(3), (F, J, 1, 1))
+    local[:, 0] = _ry(hips_yaw) @ _rz(hips_roll)
+
+    # Spine: lean, counter-roll, chest pitch on strokes, idle.
+    lean = float(params["lean"]) * deg
+    chest_beat = motion["chest_stroke"] * float(params["stroke_amp"]) / 10.0 * deg * s_any
+    spine = ["Spine", "Spine1", "Spine2", "Spine3"]
+    lean_w = [0.15, 0.25, 0.3, 0.3]
+    sn = smooth_noise(rng, F, ifreq, fps, 3 * len(spine)).reshape(F, len(spine), 3)
+    for k, name in enumerate(spine):
+        pitch = lean * lean_w[k] + chest_beat * (k >= 2) + idle * motion["idle_spine_deg"] * deg * sn[:, k, 0]
+        roll = -motion["spine_follow"] * hips_roll / len(spine) + idle * motion["idle_spine_deg"] * deg * sn[:, k, 1]
+        yaw = -0.4 * hips_yaw / len(spine) + idle * motion["idle_spine_deg"] * deg * sn[:, k, 2]
+        local[:, ix[name]] = _ry(yaw) @ _rx(pitch) @ _rz(roll)
+
+    # Neck and head: pitch, tilt, looking around, nods and shakes on strokes.
+    hn = smooth_noise(rng, F, ifreq, fps, 3)
+    look = float(params["head_look"]) * deg * smooth_noise(rng, F, motion["look_freq"], fps)[:, 0]
+    shake = float(params["shake"]) * deg * s_any * np.sin(2.0 * np.pi * 3.0 * t)
+    head_pitch = (float(params["head_pitch"]) * deg + float(params["nod"]) * deg * s_any
+                  + idle * motion["idle_head_deg"] * deg * hn[:, 0])
+    head_yaw = look + shake + idle * motion["idle_head_deg"] * deg * hn[:, 1]
+    head_roll = float(params["head_roll"]) * deg + 0.5 * idle * motion["idle_head_deg"] * deg * hn[:, 2]
+    for name, share in (("Neck", 0.3), ("Neck1", 0.2), ("Head", 0.5)):
+        local[:, ix[name]] = _ry(share * head_yaw) @ _rx(share * head_pitch) @ _rz(share * head_roll)
+
+    # Clavicles, wrists and fingers, per side (x sign: right -1, left +1).
+    sides = (("Right", -1.0, 0), ("Left", 1.0, 1))
+    fingers = ("Thumb", "Index", "Middle", "Ring", "Pinky")
+    for side, sx, h in sides:
+        lift = (float(params["shrug"]) + motion["shrug_stroke"] * s_hand[:, h]) * deg
+        local[:, ix[f"{side}Shoulder"]] = _rz(sx * lift)
+        wrist = (motion["wrist_stroke"] * s_hand[:, h] + 6.0 * idle * smooth_noise(rng, F, ifreq, fps)[:, 0]) * deg
+        local[:, ix[f"{side}Hand"]] = _rot_axis(_curl_axis(off[ix[f"{side}HandMiddle1"]]), wrist)
+        fn = smooth_noise(rng, F, 1.5 * ifreq, fps, len(fingers))
+        for k, finger in enumerate(fingers):
+            extra = 0.0 if finger == "Thumb" else motion["finger_spread"][k - 1]
+            curl = (float(params["finger_curl"]) * (0.5 if finger == "Thumb" else 1.0) + extra
+                    - float(params["finger_open"]) * s_hand[:, h]
+                    + idle * motion["idle_finger_deg"] * fn[:, k]) * deg
+            for seg, weight in enumerate(motion["finger_joint_weights"], start=1):
+                j = ix[f"{side}Hand{finger}{seg}"]
+                local[:, j] = _rot_axis(_curl_axis(off[ix[f"{side}Hand{finger}{seg + 1}"]]), weight * curl)
+
+    # Hand targets in the chest's ground frame (x: the side, y: height above the ground, z: forward).
+    hold = np.zeros((F, 2, 3))
+    drop = float(params["pause_drop"]) * (1.0 - act)
+    narrow = motion["pause_narrow_cm"] * (1.0 - act)
+    sdir = _unit(np.asarray(params["stroke_dir"], dtype=np.float64))
+    jitter = phrase_offsets(events, t, rng, motion["phrase_jitter_cm"], fps)
+    hn2 = smooth_noise(rng, F, ifreq, fps, 6).reshape(F, 2, 3)
+    for side, sx, h in sides:
+        hold[:, h, 0] = sx * (0.5 * float(params["hand_spread"]) - 0.5 * narrow)
+        hold[:, h, 1] = float(params["hand_height"]) - drop
+        hold[:, h, 2] = float(params["hand_forward"])
+        hold[:, h] += float(params["stroke_amp"]) * s_hand[:, h, None] * (sdir * [sx, 1.0, 1.0])
+        hold[:, h] += jitter[:, h] + idle * motion["idle_hand_cm"] * hn2[:, h]
+
+    # Forward kinematics in parent order, solving the arms and legs by IK on the way.
+    ankle_h = -off[ix["RightToeBase"], 1] + toe_radius()
+    Rw = np.empty((F, J, 3, 3))
+    Pw = np.empty((F, J, 3))
+    chest_y_mean = None
+    for j in range(J):
+        p = parents[j]
+        if p < 0:
+            Rw[:, j] = local[:, j]
+            Pw[:, j] = hips_pos
+            continue
+        Pw[:, j] = Pw[:, p] + _apply(Rw[:, p], off[j])
+        name = names[j]
+        if name.endswith("Arm") and not name.endswith("ForeArm"):
+            side = name[: -len("Arm")]
+            sx, h = (-1.0, 0) if side == "Right" else (1.0, 1)
+            chest = Pw[:, ix["Spine3"]]
+            if chest_y_mean is None:
+                chest_y_mean = chest[:, 1].mean()
+            fwd = _apply(Rw[:, ix["Spine3"]], _FORWARD) * [1.0, 0.0, 1.0]
+            yaw = np.arctan2(fwd[:, 0], fwd[:, 2])
+            ry = _ry(yaw)
+            rel = hold[:, h].copy()
+            rel[:, 1] = 0.0
+            target = chest * [1.0, 0.0, 1.0] + _apply(ry, rel)
+            target[:, 1] = hold[:, h, 1] + (chest[:, 1] - chest_y_mean)
+            pole = Pw[:, j] + _apply(ry, np.array([sx * (15.0 + 40.0 * float(params["elbow_out"])), -50.0, -25.0]))
+            self_ik(local, Rw, Pw, j, ix[f"{side}ForeArm"], ix[f"{side}Hand"], target, pole, (0.88, 0.96),
+                    np.array([0.0, 0.0, 1.0]), off, parents)
+        elif name.endswith("UpLeg") and not name.endswith("UpLegEnd"):
+            side = name[: -len("UpLeg")]
+            sx = -1.0 if side == "Right" else 1.0
+            ankle = np.broadcast_to([sx * float(params["stance"]), ankle_h, motion["ankle_forward"]], (F, 3))
+            pole = Pw[:, j] + np.array([sx * 6.0, -25.0, 60.0])
+            knee, foot = ix[f"{side}Leg"], ix[f"{side}Foot"]
+            self_ik(local, Rw, Pw, j, knee, foot, ankle, pole, (0.995, 0.9995), np.array([0.0, 0.0, -1.0]), off, parents)
+            # Foot flat on the ground, turned out a little; its local rotation is relative to the shin.
+            shin_world = Rw[:, p] @ local[:, j] @ local[:, knee]
+            foot_world = _ry(np.full(F, sx * motion["toe_out"] * deg))
+            local[:, foot] = np.swapaxes(shin_world, -1, -2) @ foot_world
+        Rw[:, j] = Rw[:, p] @ local[:, j]
+
+    quats = rot.quat_unroll(rot.matrix_to_quat(local), axis=0)
+    positions = np.broadcast_to(off, (F, J, 3)).copy()
+    positions[:, 0] = hips_pos
+    hands = Pw[:, [ix["RightHand"], ix["LeftHand"]]]
+    hips_v = np.diff(Pw[:, 0, [0, 2]], axis=0) * fps
+    measured = {
+        "hand_height": float(hands[..., 1].mean()),
+        "hand_spread": float(np.linalg.norm(hands[:, 0] - hands[:, 1], axis=-1).mean()),
+        "hand_radius": float(np.linalg.norm((hands - Pw[:, None, 0])[..., [0, 2]], axis=-1).mean()),
+        "sway": float(np.linalg.norm(hips_v, axis=-1).mean()),
+        "shoulder_height": float(Pw[:, [ix["RightArm"], ix["LeftArm"]], 1].mean()),
+        "head_height": float(Pw[:, ix["Head"], 1].mean()),
+    }
+    return Take(quats=quats, positions=positions, strokes=strokes, measured=measured)
+
+
+def self_ik(
+    local: np.ndarray,
+    Rw: np.ndarray,
+    Pw: np.ndarray,
+    j: int,
+    mid: int,
+    end: int,
+    target: np.ndarray,
+    pole: np.ndarray,
+    reach: tuple[float, float],
+    bend: np.ndarray,
+    off: np.ndarray,
+    parents: np.ndarray,
+) -> None:
+    """Set the local rotations of joint j and its child `mid` so that `end` reaches `target` (in place).
+
+    Each bone's rotation maps its rest frame (bone direction, hinge axis = bone x `bend`) onto the solved one
+    (bone direction, normal of the chain's plane), so the middle joint is a pure hinge.
+    """
+    a = float(np.linalg.norm(off[mid]))
+    b = float(np.linalg.norm(off[end]))
+    middle, tip = two_bone_ik(Pw[:, j], target, pole, a, b, reach)
+    d_up, d_lo = _unit(middle - Pw[:, j]), _unit(tip - middle)
+    normal = _unit(np.cross(d_up, d_lo))
+    rest_up, rest_lo = _unit(off[mid]), _unit(off[end])
+    g_up = _frame(d_up, normal) @ np.swapaxes(_frame(rest_up, np.cross(rest_up, bend)), -1, -2)
+    g_lo = _frame(d_lo, normal) @ np.swapaxes(_frame(rest_lo, np.cross(rest_lo, bend)), -1, -2)
+    parent_world = Rw[:, parents[j]]
+    local[:, j] = np.swapaxes(parent_world, -1, -2) @ g_up
+    local[:, mid] = np.swapaxes(g_up, -1, -2) @ g_lo
+
+
+# ------------------------------------------------------------------------------------------------ the corpus
+
+
+def style_table(synth: Mapping[str, Any], styles: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Every style's full parameter set (the `default` entry overridden by the style's own entry)."""
+    table = synth["styles"]
+    default = dict(table["default"])
+    missing = [k for k in STYLE_KEYS if k not in default]
+    if missing:
+        raise UserError(f"synth.styles.default lacks {', '.join(missing)}")
+    out = {}
+    for style in styles:
+        if style not in table:
+            raise UserError(f"style {style!r} of data.styles has no entry in synth.styles")
+        unknown = [k for k in table[style] if k not in STYLE_KEYS]
+        if unknown:
+            raise UserError(f"synth.styles.{style}: unknown parameter {unknown[0]!r}")
+        out[style] = {**default, **dict(table[style])}
+    return out
+
+
+def take_params(base: Mapping[str, Any], jitter: Mapping[str, float], rng: np.random.Generator) -> dict[str, Any]:
+    """A take's parameters: the style's, each jittered by its per-take standard deviation."""
+    out = dict(base)
+    for key in STYLE_KEYS:
+        if key in jitter:
+            value = float(base[key]) + float(jitter[key]) * rng.standard_normal()
+            out[key] = max(value, _FLOORS.get(key, -np.inf))
+    return out
+
+
+def take_rng(seed: int, number: int, stream: int) -> np.random.Generator:
+    """Independent generator per take and purpose (0: parameters, 1: speech, 2: motion)."""
+    return np.random.default_rng([int(seed), int(number), int(stream)])
+
+
+def _timecode(seconds: float, rate: int) -> str:
+    """HH:MM:SS:FF as in the dataset's info.csv (FF: frames at `rate`)."""
+    frames = int(round(seconds * rate))
+    ss, ff = divmod(frames, rate)
+    mm, ss = divmod(ss, 60)
+    hh, mm = divmod(mm, 60)
+    return f"{hh:02d}:{mm:02d}:{ss:02d}:{ff:02d}"
+
+
+def _plain(x: Any) -> Any:
+    """JSON-ready copy with floats rounded (so the file is stable and readable)."""
+    if isinstance(x, Mapping):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in (x.tolist() if isinstance(x, np.ndarray) else x)]
+    if isinstance(x, (float, np.floating)):
+        return round(float(x), 4)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[str], seed: int, fps: float) -> None:
+    """Write the whole corpus into the (empty) folder `out_dir`."""
+    table = style_table(synth, styles)
+    n_takes = int(synth["takes_per_style"])
+    n_held = int(synth["heldout_per_style"])
+    if n_takes < 1 or not 0 <= n_held < n_takes:
+        raise UserError(f"synth: need takes_per_style >= 1 and 0 <= heldout_per_style < takes_per_style, got {n_takes}, {n_held}")
+    sr = int(synth["sample_rate"])
+    motion = synth["motion"]
+    rows, takes_json = [], {}
+    skel = zeggs_skeleton(standing_hips_height(zeggs_skeleton(), float(motion["knee_reach"])))
+    plan = [(style, k) for style in styles for k in range(n_takes)]
+    for number, (style, k) in enumerate(tqdm(plan, desc="synthesize", unit="take", disable=None), start=1):
+        name = f"{number:03d}_{style}_{k}_x_1_0"
+        prng = take_rng(seed, number, 0)
+        seconds = round(float(prng.uniform(*synth["take_seconds"])), 3)
+        params = take_params(table[style], synth["jitter"], prng)
+        n_frames = int(round(seconds * fps))
+        wave, events = synthesize_speech(n_frames / fps, take_rng(seed, number, 1), sr, synth["speech"])
+        take = generate_motion(skel, params, events, n_frames, fps, motion, take_rng(seed, number, 2))
+        bvh = local_to_bvh(skel.names, skel.parents, skel.offsets, take.quats, take.positions, 1.0 / fps)
+        write_bvh(out_dir / f"{name}.bvh", bvh)
+        sf.write(out_dir / f"{name}.wav", wave, sr, subtype="PCM_16")
+        validation = k >= n_takes - n_held
+        rows.append({
+            "audio_filename": f"{name}.wav",
+            "audio_start_time": _timecode(0.0, 30),
+            "audio_end_time": _timecode(wave.size / sr, 30),
+            "audio_duration": _timecode(wave.size / sr, 30),
+            "anim_start_time": _timecode(0.0, 60),
+            "anim_end_time": _timecode(n_frames / fps, 60),
+            "anim_duration": _timecode(n_frames / fps, 60),
+            "style": style,
+            "capture_session": 1,
+            "anim_bvh": f"{name}.bvh",
+            "validation": "TRUE" if validation else "FALSE",
+        })
+        takes_json[name] = {
+            "style": style,
+            "take_index": k,
+            "validation": validation,
+            "frames": n_frames,
+            "seconds": n_frames / fps,
+            "params": params,
+            "measured": take.measured,
+            "strokes": {"apex_s": take.strokes[:, 0], "right": take.strokes[:, 1].astype(int),
+                        "left": take.strokes[:, 2].astype(int), "amplitude": take.strokes[:, 3]},
+            "stressed_onsets_s": events.onset[events.stress],
+            "speech": events.to_dict(),
+        }
+    pd.DataFrame(rows).to_csv(out_dir / "info.csv", index=False)
+    meta = {
+        "generator": "pipeline.data.synthetic",
+        "seed": int(seed),
+        "fps": fps,
+        "sample_rate": sr,
+        "units": {"length": "cm", "angle": "deg", "time": "s", "frequency": "Hz"},
+        "stroke_lag_s": motion["stroke_lag_s"],
+        "stroke_apex_frac": motion["stroke_apex_frac"],
+        "motion": dict(motion),
+        "measured_definitions": {
+            "hand_height": "mean world height of both wrists (RightHand, LeftHand)",
+            "hand_spread": "mean distance between the wrists",
+            "hand_radius": "mean horizontal distance of the wrists from the Hips",
+            "sway": "mean horizontal speed of the Hips (cm/s)",
+        },
+        "styles": table,
+        "takes": takes_json,
+    }
+    (out_dir / "style_params.json").write_text(json.dumps(_plain(meta), indent=1, sort_keys=True) + "\n")
+
+
+def _container(cfg: DictConfig | Mapping[str, Any]) -> dict[str, Any]:
+    return OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)  # type: ignore[return-value]
+
+
+def run(cfg: DictConfig) -> Path:
+    """Generate the corpus that `cfg` (params.yaml layout) describes into data.raw_dir, atomically."""
+    if "synth" not in cfg or not cfg.synth or "styles" not in cfg.synth:
+        raise UserError("params have no `synth` settings (compose conf/synth/ci.yaml into params.yaml)")
+    synth = _container(cfg.synth)
+    out = Path(cfg.data.raw_dir)
+    styles = list(cfg.data.styles)
+    fps = float(cfg.data.get("fps", 60))
+    with atomic_dir(out) as tmp:
+        generate_corpus(tmp, synth, styles, int(cfg.seed), fps)
+    log.info("wrote %d takes to %s", len(styles) * int(synth["takes_per_style"]), out)
+    return out
+
+
+@entry_point
+def main(argv: Sequence[str] | None = None) -> None:
+    """CLI: `python -m pipeline.data.synthetic [key=value ...]`."""
+    run(load_params(list(sys.argv[1:] if argv is None else argv)))
+
+
+if __name__ == "__main__":
+    main()
