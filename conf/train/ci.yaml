@@ -1,1 +1,43 @@
-# owned by its stage's module; filled in as that module lands
+# Training (DVC stage `train`, one run per variant). This default trains the tiny model on the synthetic
+# corpus in a few minutes on a 2-core CPU; conf/train/paper.yaml is the paper's setting.
+features_dir: ${paths.processed}/features
+out_dir: ${paths.models}          # writes <out_dir>/<variant>/
+# Variants: styles removed from training. no_oration is the unseen-style experiment (paper section 5.1).
+variants:
+  all: []
+  no_oration: ["${data.unseen_style}"]
+iters: 1500
+batch_size: 16
+window: 64                        # target window, frames
+style_min: 128                    # style example length: even, uniform in [style_min, style_max], per batch
+style_max: 192
+speed_aug: 0.1                    # one speed factor per batch, uniform in [1 - a, 1 + a]
+other_start_prob: 0.5             # first pose from another take (DESIGN.md section 9: posture shortcut)
+temperature: 1.0                  # scale on sigma when drawing the training embedding
+optimizer:
+  lr: 1.0e-3
+  eps: 1.0e-5
+lr_decay: 0.995                   # lr x lr_decay every lr_decay_every iterations
+lr_decay_every: 100
+loss:
+  # DESIGN.md section 4 (the authors' weights); total = (sum of weighted terms + KL + std term) / divisor
+  weights: {root_pos: 0.1, root_rot: 10.0, root_vel: 0.1, root_vrt: 5.0, lpos: 15.0, lrot: 15.0, lvel: 10.0,
+            lvrt: 7.0, cpos: 0.1, crot: 3.0, cvel: 0.06, cvrt: 1.25, ldvl: 7.0, ldvt: 8.0, cdvl: 0.06,
+            cdvt: 1.25, gaze: 10.0}
+  divisor: 18.0
+  std_match: 1.0                  # weight of the per-window std-matching term (0 disables it)
+kl:                               # weight = min(max_weight, logistic(growth * (iteration - center)))
+  max_weight: 0.2
+  center: 500
+  growth: 0.01
+precision: fp32                   # fp32 or bf16 (autocast of the model's forward pass)
+device: auto                      # auto (cuda if present), cpu or cuda
+threads: 0                        # torch CPU threads; 0 keeps torch's default
+eval:                             # held-out loss after training (style mean, temperature 0)
+  batches: 4
+  batch_size: 16
+  seed: 4321
+log_every: 10
+checkpoint_every: 100
+progress: true
+resume: false

@@ -19,7 +19,7 @@ from pipeline.model.generator import GestureGenerator
 from pipeline.model.speech_encoder import SpeechEncoder
 from pipeline.model.style_encoder import StyleEncoder, sample_embedding
 from pipeline.motion import features
-from pipeline.motion.torch_rotations import quat_from_angle_axis, quat_inv, quat_mul, quat_normalize, quat_rotate
+from pipeline.motion.torch_rotations import quat_from_yaw
 
 STAT_KEYS = ("anim_input_mean", "anim_input_std", "anim_output_mean", "anim_output_std",
              "audio_input_mean", "audio_input_std")
@@ -36,17 +36,44 @@ class PoseLayout:
             setattr(self, name, sl)
 
 
+def yaw_of(root_rot: torch.Tensor) -> torch.Tensor:
+    """Heading angle (radians about +y) of root rotations (..., 4); any tilt is ignored."""
+    return 2.0 * torch.atan2(root_rot[..., 2], root_rot[..., 0])
+
+
+def rotate_yaw(cos: torch.Tensor, sin: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Rotate vectors (..., 3) about +y by the angle whose cosine and sine are given (shape (...))."""
+    x, y, z = v.unbind(-1)
+    return torch.stack([cos * x + sin * z, y, cos * z - sin * x], dim=-1)
+
+
 def integrate_root(root_pos: torch.Tensor, root_rot: torch.Tensor, root_vel: torch.Tensor,
                    root_vrt: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Advance the root one frame; the velocities are expressed in the previous frame's root space."""
-    new_pos = root_pos + quat_rotate(root_rot, root_vel * dt)
-    delta = quat_from_angle_axis(quat_rotate(root_rot, root_vrt * dt))
-    return new_pos, quat_normalize(quat_mul(delta, root_rot))
+    """Advance the root one frame; the velocities are expressed in the previous frame's root space.
+
+    The character root turns about the vertical only (it is a ground projection, DESIGN.md section 2), so
+    its rotation advances by the yaw rate root_vrt[..., 1] (tilt components are ignored, as in
+    `pipeline.motion.features.integrate_root`).
+    """
+    yaw = yaw_of(root_rot)
+    new_pos = root_pos + rotate_yaw(torch.cos(yaw), torch.sin(yaw), root_vel * dt)
+    return new_pos, quat_from_yaw(yaw + root_vrt[..., 1] * dt)
+
+
+def root_trajectory(root_pos: torch.Tensor, root_rot: torch.Tensor, root_vel: torch.Tensor,
+                    root_vrt: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Whole root track (B, T, 3), (B, T, 4) from frame-0 root and known velocities (B, T, 3), vectorised."""
+    yaw = yaw_of(root_rot)[:, None] + torch.cat(
+        [torch.zeros_like(root_vrt[:, :1, 1]), torch.cumsum(root_vrt[:, 1:, 1] * dt, dim=1)], dim=1)
+    disp = rotate_yaw(torch.cos(yaw[:, :-1]), torch.sin(yaw[:, :-1]), root_vel[:, 1:] * dt)
+    pos = torch.cat([root_pos[:, None], root_pos[:, None] + torch.cumsum(disp, dim=1)], dim=1)
+    return pos, quat_from_yaw(yaw)
 
 
 def gaze_in_root_space(target: torch.Tensor, root_pos: torch.Tensor, root_rot: torch.Tensor) -> torch.Tensor:
-    """The world-space target facing point expressed in the root frame."""
-    return quat_rotate(quat_inv(root_rot), target - root_pos)
+    """The world-space target facing point expressed in the (yaw-only) root frame."""
+    yaw = yaw_of(root_rot)
+    return rotate_yaw(torch.cos(yaw), -torch.sin(yaw), target - root_pos)
 
 
 def _safe_std(std: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
@@ -112,25 +139,36 @@ class ZeroEGGS(nn.Module):
         batch, frames, _ = speech.shape
         if style.dim() == 2:
             style = style[:, None, :].expand(batch, frames, style.shape[-1])
-        cond = torch.cat([speech, style], dim=-1)
-        out_mean, out_std = self.anim_output_mean, self.anim_output_std
+        lay, dt = self.layout, self.dt
         dec = self.generator.decoder
+        prep = dec.prepare(torch.cat([speech, style], dim=-1))
+        in_mean, in_scale = self.anim_input_mean, 1.0 / _safe_std(self.anim_input_std)
+        out_mean, out_std = self.anim_output_mean, self.anim_output_std
+        vel_mean, vel_std = out_mean[lay.root_vel], out_std[lay.root_vel]
+        yaw_mean, yaw_std = out_mean[lay.root_vrt][1], out_std[lay.root_vrt][1]
 
-        def pose_input(pose: torch.Tensor, rpos: torch.Tensor, rrot: torch.Tensor) -> torch.Tensor:
-            return self.normalize_input(torch.cat([pose, gaze_in_root_space(gaze_target, rpos, rrot)], dim=-1))
+        def pose_input(pose: torch.Tensor, rpos: torch.Tensor, cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+            gaze = rotate_yaw(cos, -sin, gaze_target - rpos)
+            return (torch.cat([pose, gaze], dim=-1) - in_mean) * in_scale
 
-        state = self.generator.initializer(pose_input(first_pose, root_pos, root_rot), style[:, 0])
-        poses, rpos_seq, rrot_seq = [first_pose], [root_pos], [root_rot]
-        pose, rpos, rrot = first_pose, root_pos, root_rot
-        # The loop over frames is the model itself (each frame is fed the previous output).
+        yaw = yaw_of(root_rot)
+        cos, sin = torch.cos(yaw), torch.sin(yaw)
+        state = list(self.generator.initializer(pose_input(first_pose, root_pos, cos, sin), style[:, 0]).unbind(0))
+        outs, rpos_seq, yaw_seq = [], [root_pos], [yaw]
+        pose, rpos = first_pose, root_pos
+        # The loop over frames is the model itself: each frame is fed the previous output.
         for i in range(1, frames):
-            out, state = dec.step(pose_input(pose, rpos, rrot), cond[:, i], state)
+            out, state = dec.step_prepared(pose_input(pose, rpos, cos, sin), prep, i, state)
+            outs.append(out)
             pose = out * out_std + out_mean
-            rpos, rrot = integrate_root(rpos, rrot, pose[:, self.layout.root_vel], pose[:, self.layout.root_vrt], self.dt)
-            poses.append(pose)
+            rpos = rpos + rotate_yaw(cos, sin, (out[:, lay.root_vel] * vel_std + vel_mean) * dt)
+            yaw = yaw + (out[:, lay.root_vrt][:, 1] * yaw_std + yaw_mean) * dt
+            cos, sin = torch.cos(yaw), torch.sin(yaw)
             rpos_seq.append(rpos)
-            rrot_seq.append(rrot)
-        return {"pose": torch.stack(poses, 1), "root_pos": torch.stack(rpos_seq, 1), "root_rot": torch.stack(rrot_seq, 1)}
+            yaw_seq.append(yaw)
+        poses = torch.cat([first_pose[:, None], torch.stack(outs, 1) * out_std + out_mean], dim=1) if outs \
+            else first_pose[:, None]
+        return {"pose": poses, "root_pos": torch.stack(rpos_seq, 1), "root_rot": quat_from_yaw(torch.stack(yaw_seq, 1))}
 
     def forward(self, audio: torch.Tensor, style_anim: torch.Tensor, first_pose: torch.Tensor,
                 root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor,
@@ -145,8 +183,10 @@ class ZeroEGGS(nn.Module):
 
 
 def build_model(cfg: DictConfig | Mapping, n_joints: int | None = None, audio_dim: int | None = None,
-                dt: float = 1.0 / 60.0) -> ZeroEGGS:
-    """Build ZeroEGGS from a `conf/model/*.yaml` node; n_joints/audio_dim override the config (from the data)."""
+                dt: float | None = None) -> ZeroEGGS:
+    """Build ZeroEGGS from a `conf/model/*.yaml` node (or a checkpoint's `model_cfg`, which adds dt);
+    n_joints/audio_dim/dt arguments override the config (training takes them from the data)."""
     return ZeroEGGS(int(n_joints if n_joints is not None else cfg["n_joints"]),
                     int(audio_dim if audio_dim is not None else cfg["audio_dim"]),
-                    cfg["speech"], cfg["style"], cfg["generator"], dt=dt)
+                    cfg["speech"], cfg["style"], cfg["generator"],
+                    dt=float(dt if dt is not None else cfg.get("dt", 1.0 / 60.0)))

@@ -10,31 +10,12 @@ import torch
 from pipeline.config import compose
 from pipeline.model.zeggs import ZeroEGGS, build_model, integrate_root
 from pipeline.motion import features
-from pipeline.motion import rotations as rot
 from pipeline.motion.torch_rotations import quat_inv, quat_rotate
 
-NAMES = ["Hips", "Spine", "Spine1", "Spine2", "Neck", "Head"]
-PARENTS = [-1, 0, 1, 2, 3, 4]
-SMALL = {"n_joints": 6, "audio_dim": 5,
-         "speech": {"hidden_dim": 8, "output_dim": 8, "kernel_size": 5, "dropout": 0.1},
-         "style": {"hidden_dim": 16, "embedding_dim": 4, "heads": 2, "conv_dropout": 0.1, "attn_dropout": 0.1},
-         "generator": {"hidden_dim": 16, "layers": 2, "init_hidden_dim": 16}}
-
-
-def _walking_take(frames: int = 90, seed: int = 0) -> features.Features:
-    """A hips track that walks and turns, with wobbling joints, through the real feature extraction."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(frames) / 60.0
-    yaw = 0.8 * np.sin(1.3 * t) + 0.5 * t
-    quats = rot.quat_from_angle_axis(0.1 * rng.standard_normal((frames, 6, 3)).cumsum(0) / 10)
-    quats[:, 0] = rot.quat_from_yaw(yaw)
-    pos = np.tile(np.array([[0, 95, 0], [0, 10, 0], [0, 10, 0], [0, 10, 0], [0, 15, 0], [0, 10, 0]], float), (frames, 1, 1))
-    pos[:, 0] = np.stack([30 * np.sin(0.7 * t), 95 + np.sin(t), 40 * t], -1)
-    return features.extract(quats, pos, PARENTS, NAMES, 1 / 60)
-
+from model_takes import PARENTS, SMALL, walking_take
 
 def test_root_integration_inverts_feature_velocities():
-    take = _walking_take()
+    take = walking_take()
     anim = torch.as_tensor(take.anim)
     pos = torch.as_tensor(take.root_pos[0])
     quat = torch.as_tensor(take.root_rot[0])
@@ -69,7 +50,9 @@ def test_update_character_state_integrates_root_and_feeds_back_gaze():
     pose[3:6] = torch.tensor([0.0, w, 0.0])
     model = _constant_pose_model(pose)
     inputs = []
-    model.generator.decoder.inp.register_forward_hook(lambda m, args, out: inputs.append(args[0].detach()))
+    dec = model.generator.decoder
+    step = dec.step_prepared
+    dec.step_prepared = lambda pose, *rest: (inputs.append(pose.detach()), step(pose, *rest))[1]
 
     batch, frames = 2, 40
     first = torch.randn(batch, out_dim)
@@ -145,3 +128,17 @@ def test_configs_build_and_stats_shapes_are_checked(name):
     stats["anim_output_std"] = np.ones(95)
     with pytest.raises(ValueError, match="anim_output_std"):
         model.set_stats(stats)
+
+
+def test_vectorised_root_trajectory_equals_stepwise_integration():
+    from pipeline.model.zeggs import root_trajectory
+
+    g = torch.Generator().manual_seed(0)
+    vel, vrt = torch.randn(2, 30, 3, generator=g) * 50, torch.randn(2, 30, 3, generator=g)
+    pos, yaw = torch.randn(2, 3, generator=g), torch.tensor([0.3, -1.0])
+    quat = torch.stack([torch.cos(yaw / 2), 0 * yaw, torch.sin(yaw / 2), 0 * yaw], -1)
+    all_pos, all_rot = root_trajectory(pos, quat, vel, vrt, 1 / 60)
+    for t in range(1, 30):
+        pos, quat = integrate_root(pos, quat, vel[:, t], vrt[:, t], 1 / 60)
+        assert torch.allclose(all_pos[:, t], pos, atol=1e-4)
+        assert torch.allclose((all_rot[:, t] * quat).sum(-1).abs(), torch.ones(2), atol=1e-6)

@@ -1,0 +1,7 @@
+# @package _global_
+# The paper's full setting: the real ZEGGS data, the 25.5M-parameter model, 120k iterations (a GPU job).
+#   dvc exp run -S experiment=paper       (or: python -m pipeline.train variant=all after composing it)
+defaults:
+  - override /data: zeggs
+  - override /model: zeggs
+  - override /train: paper

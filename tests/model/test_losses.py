@@ -1,0 +1,71 @@
+"""Loss terms: zero for a perfect prediction, world-space FK equal to numpy FK of the decoded pose,
+chain velocities equal to finite differences of FK positions, KL and its annealing schedule."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from pipeline.model.losses import (TERMS, CharacterState, ancestor_matrix, kl_divergence, kl_weight,
+                                   reconstruction_terms, std_match, total_loss)
+from pipeline.model.zeggs import PoseLayout
+from pipeline.motion import features
+from pipeline.motion.kinematics import fk
+
+from model_takes import PARENTS, walking_take
+
+
+def _tensors(take):
+    return {"pose": torch.as_tensor(take.anim[None, :, :-3]), "root_pos": torch.as_tensor(take.root_pos[None]),
+            "root_rot": torch.as_tensor(take.root_rot[None])}
+
+
+def test_character_space_matches_numpy_fk_and_finite_differences():
+    take = walking_take(frames=120)
+    t = _tensors(take)
+    state = CharacterState(t["pose"], t["root_pos"], t["root_rot"], PoseLayout(6), PARENTS, ancestor_matrix(PARENTS).double())
+    quats, positions = features.decode(take.anim, 6, take.root_pos, take.root_rot)
+    gq, gp = fk(quats, positions, PARENTS)
+    assert np.abs(state.cpos[0].numpy() - gp).max() < 1e-6
+    dt = 1 / 60
+    fd_vel = (gp[2:] - gp[:-2]) / (2 * dt)  # central difference, compared with the chain velocity mid-step
+    chain = 0.5 * (state.cvel[0, 1:-1].numpy() + state.cvel[0, 2:].numpy())
+    scale = np.abs(fd_vel).max()
+    assert np.abs(chain - fd_vel).max() < 0.02 * scale
+
+
+def test_perfect_prediction_has_zero_loss_and_perturbation_is_penalised():
+    take = walking_take(frames=40)
+    t = _tensors(take)
+    target = torch.as_tensor(take.gaze_target[None])
+    layout = PoseLayout(6)
+    terms = reconstruction_terms(t, t, target, layout, PARENTS, 1 / 60)
+    assert set(terms) == set(TERMS) and all(v.item() == 0 for v in terms.values())
+    pose = t["pose"].clone().requires_grad_(True)
+    pred = dict(t, pose=pose + 0.01 * torch.randn_like(pose))
+    terms = reconstruction_terms(pred, t, target, layout, PARENTS, 1 / 60)
+    weights = {k: 1.0 for k in TERMS}
+    loss = total_loss(terms, weights, 18.0)
+    assert all(terms[k].item() > 0 for k in ("lpos", "lrot", "cpos", "crot", "cvel", "ldvl"))
+    loss.backward()
+    assert torch.isfinite(pose.grad).all() and pose.grad.abs().sum() > 0
+
+
+def test_kl_and_annealing():
+    mu, logvar = torch.zeros(4, 8), torch.zeros(4, 8)
+    assert kl_divergence(mu, logvar).item() == 0
+    mu = torch.full((4, 8), 2.0)
+    assert math.isclose(kl_divergence(mu, logvar).item(), 2.0, rel_tol=1e-6)
+    assert kl_weight(0, 0.2, 7500, 0.005) < 1e-16
+    assert math.isclose(kl_weight(7000, 0.2, 7500, 0.005), 1 / (1 + math.exp(2.5)), rel_tol=1e-9)
+    assert kl_weight(7500, 0.2, 7500, 0.005) == 0.2 and kl_weight(10**6, 0.2, 7500, 0.005) == 0.2
+
+
+def test_std_match_sees_a_flattened_oscillation():
+    t = torch.linspace(0, 6, 100)
+    target = torch.sin(3 * t)[None, :, None].expand(2, 100, 4)
+    flat = torch.zeros_like(target)
+    mean, std = torch.zeros(4), torch.ones(4)
+    assert std_match(target, target, mean, std).item() == 0
+    assert std_match(flat, target, mean, std).item() > 0.6

@@ -1,0 +1,147 @@
+"""The train stage on a small features folder: outputs, learning, bit-identical resume (in process, and
+after SIGTERM / SIGKILL of a real process), DDP with gloo, and one-line user errors."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from pipeline.config import ROOT, compose
+from pipeline.errors import UserError
+from pipeline.train import load_checkpoint, train
+
+sys.path.insert(0, str(ROOT / "tests" / "model"))
+from model_takes import make_features_dir  # noqa: E402
+
+FAST = ["train.window=32", "train.style_min=48", "train.style_max=64", "train.batch_size=4", "train.threads=1",
+        "train.progress=false", "train.eval.batches=1", "train.eval.batch_size=4", "train.log_every=2"]
+
+
+@pytest.fixture(scope="module")
+def features(tmp_path_factory) -> Path:
+    return make_features_dir(tmp_path_factory.mktemp("feat") / "features", frames=200)
+
+
+def _cfg(features: Path, *extra: str):
+    return compose([f"train.features_dir={features}", *FAST, *extra])
+
+
+def _same_state(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_train_writes_outputs_and_learns(features, tmp_path):
+    out = tmp_path / "all"
+    metrics = train(_cfg(features, "train.iters=40", "train.checkpoint_every=10"), "all", out)
+    for name in ("checkpoint.pt", "stats.npz", "metrics.json", "plots/loss.csv"):
+        assert (out / name).exists(), name
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved == json.loads(json.dumps(metrics))
+    assert saved["final_loss"] < 0.8 * saved["first_loss"]
+    assert saved["heldout_loss"] > 0 and saved["heldout_mean_pose_loss"] > 0
+    rows = (out / "plots" / "loss.csv").read_text().splitlines()
+    assert rows[0].startswith("iter,loss,lr,kl") and len(rows) == 1 + 20
+    ck = load_checkpoint(out / "checkpoint.pt")
+    assert ck["iteration"] == 40 and ck["model_cfg"]["n_joints"] == 6 and ck["skeleton"]["parents"][0] == -1
+    assert {"optimizer", "scheduler", "rng", "sampler"} <= set(ck)
+
+
+def test_no_oration_drops_the_unseen_style(features, tmp_path):
+    metrics = train(_cfg(features, "train.iters=2"), "no_oration", tmp_path / "no")
+    assert metrics["excluded_styles"] == ["Speech"]
+    with pytest.raises(UserError, match="unknown variant"):
+        train(_cfg(features, "train.iters=2"), "nonsense", tmp_path / "x")
+
+
+def test_resume_equals_an_uninterrupted_run(features, tmp_path):
+    straight = tmp_path / "straight"
+    train(_cfg(features, "train.iters=6", "train.checkpoint_every=2"), "all", straight)
+    parts = tmp_path / "parts"
+    train(_cfg(features, "train.iters=4", "train.checkpoint_every=2"), "all", parts)
+    train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.resume=true"), "all", parts)
+    a, b = load_checkpoint(straight / "checkpoint.pt"), load_checkpoint(parts / "checkpoint.pt")
+    assert _same_state(a["model"], b["model"])
+    assert a["history"] == b["history"]
+    assert a["sampler"] == b["sampler"]
+    with pytest.raises(UserError, match="another configuration"):
+        train(_cfg(features, "train.iters=8", "train.resume=true", "train.window=40"), "all", parts)
+
+
+def _params_file(features: Path, folder: Path, *extra: str) -> None:
+    cfg = _cfg(features, f"train.out_dir={folder / 'models'}", *extra)
+    (folder / "params.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+
+
+def _run(folder: Path, *args: str, wait: bool = True) -> subprocess.Popen | subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "pipeline.train", *args]
+    if wait:
+        return subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=300)
+    return subprocess.Popen(cmd, cwd=folder, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_checkpoint(path: Path, proc: subprocess.Popen, minimum: int, timeout: float = 120) -> None:
+    end = time.time() + timeout
+    while time.time() < end:
+        if path.exists():
+            try:
+                if load_checkpoint(path)["iteration"] >= minimum:
+                    return
+            except UserError:
+                pass
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.2)
+    raise AssertionError("no checkpoint written in time")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_killed_process_resumes_to_the_same_weights(features, tmp_path, sig):
+    _params_file(features, tmp_path, "train.iters=24", "train.checkpoint_every=2")
+    done = _run(tmp_path, "variant=all")
+    assert done.returncode == 0, done.stderr
+    reference = load_checkpoint(tmp_path / "models" / "all" / "checkpoint.pt")
+    (tmp_path / "models" / "all" / "checkpoint.pt").unlink()
+
+    proc = _run(tmp_path, "variant=all", wait=False)
+    ckpt = tmp_path / "models" / "all" / "checkpoint.pt"
+    _wait_for_checkpoint(ckpt, proc, 4)
+    proc.send_signal(sig)
+    code = proc.wait(timeout=60)
+    assert code == (-signal.SIGKILL if sig == signal.SIGKILL else 128 + signal.SIGTERM)
+    stopped = load_checkpoint(ckpt)  # readable: never half-written
+    assert 4 <= stopped["iteration"] < 24
+    resumed = _run(tmp_path, "variant=all", "train.resume=true")
+    assert resumed.returncode == 0, resumed.stderr
+    final = load_checkpoint(ckpt)
+    assert final["iteration"] == 24
+    assert _same_state(final["model"], reference["model"])
+
+
+@pytest.mark.slow
+def test_ddp_two_processes_gloo(features, tmp_path):
+    _params_file(features, tmp_path, "train.iters=4", "train.checkpoint_every=2", "train.device=cpu")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    res = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port",
+                          "29517", "-m", "pipeline.train", "variant=all"], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    metrics = json.loads((tmp_path / "models" / "all" / "metrics.json").read_text())
+    assert metrics["world_size"] == 2 and metrics["ranks_in_sync"] is True
+    ck = load_checkpoint(tmp_path / "models" / "all" / "checkpoint.pt")
+    assert len(ck["rng"]) == 2 and ck["sampler"][0] != ck["sampler"][1]
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    res = _run(tmp_path, "variant=all", f"train.features_dir={tmp_path / 'nowhere'}")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "anim.npy" in res.stderr
+    res = _run(tmp_path, "train.iters=1")
+    assert res.returncode == 2 and "variant" in res.stderr
