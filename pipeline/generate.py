@@ -38,7 +38,7 @@ from pipeline import audio as audio_mod
 from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.generation.checkpoint import load_checkpoint
-from pipeline.generation.decoder import FusedDecoder
+from pipeline.generation.decoder import PRECISIONS, FusedDecoder
 from pipeline.generation.style import (LABELS_FILE, PCA, LabelTable, Posterior, StyleExample, blend,
                                        encode_examples, fit_pca, load_example, load_labels, read_motion,
                                        transition_schedule)
@@ -47,7 +47,6 @@ from pipeline.motion.features import decode, extract
 
 log = logging.getLogger(__name__)
 
-PRECISIONS = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 
 @dataclass
@@ -118,7 +117,7 @@ class Generator:
         precision = str(g.precision)
         if precision not in PRECISIONS:
             raise UserError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
-        self.decoder = FusedDecoder(self.model, PRECISIONS[precision], int(g.chunk_frames))
+        self.decoder = FusedDecoder(self.model, precision, int(g.chunk_frames))
         self._labels: LabelTable | None = None
 
     # ------------------------------------------------------------------------------------------ inputs

@@ -23,7 +23,7 @@ batch: null            # CSV of jobs (columns of the authors' test__evaluation_e
 out_dir: null          # folder for batch outputs (default: the CSV's folder)
 min_style_frames: 128  # shorter examples miss slow style properties (DESIGN.md section 9)
 chunk_frames: 512      # frames per chunk of speech encoding and pose decoding (bounds memory)
-precision: fp32        # weights of the recurrent loop: fp32 | bf16
+precision: fp32        # weights of the per-frame recurrent matmuls: fp32 | bf16 | int8 (see benchmarks/generate.py)
 precision_digits: 6    # decimals in the output BVH
 device: cpu
 threads: null         # torch intra-op threads for the CLI and stages (null: torch's default)

@@ -11,17 +11,24 @@
   recurrent gates and the 6 root-velocity outputs the character update needs;
 - the full 1131-d pose is decoded after each chunk from the stored top states in one matmul.
 
-Per frame that leaves four matrix-vector products and the GRU gate arithmetic. The speech encoder is
+Per frame that leaves four matrix-vector products and the GRU gate arithmetic; the (yaw-only) character
+update runs in numpy on a few numbers per take. The speech encoder is
 run chunk by chunk with as much context as its receptive field needs, so the result is the same as
 encoding the whole clip at once while memory stays bounded by the chunk size (plus the output itself).
-Weights may be stored in bfloat16 (`dtype`) for speed; the state and the character update stay fp32.
+Weights may be stored in bfloat16 or int8 (`precision`) for speed; the state, the gate arithmetic and the
+character update stay fp32. int8 uses per-output-channel weight scales and per-call dynamic activation
+quantisation (fbgemm's dynamic linear), which on CPUs with VNNI is several times faster at batch 1.
 """
 from __future__ import annotations
 
+import warnings
+
+import numpy as np
 import torch
 import torch.nn.functional as F
 
-from pipeline.model.zeggs import ZeroEGGS, _safe_std, gaze_in_root_space, integrate_root
+from pipeline.model.zeggs import ZeroEGGS, _safe_std, yaw_of
+from pipeline.motion.torch_rotations import quat_from_yaw
 
 
 def speech_context(model: ZeroEGGS) -> int:
@@ -39,17 +46,48 @@ def encode_speech_range(model: ZeroEGGS, audio: torch.Tensor, start: int, stop: 
     return enc[:, start - lo: start - lo + (stop - start)]
 
 
+PRECISIONS = ("fp32", "bf16", "int8")
+
+
+class _Linear:
+    """y = x W^T + b with W stored in fp32, bf16 or int8 (per-channel scales, fbgemm dynamic linear)."""
+
+    def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None, precision: str) -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+        self.precision = precision
+        bias = torch.zeros(weight.shape[0], dtype=torch.float64) if bias is None else bias
+        self.bias = bias.to(torch.float32).contiguous()
+        if precision == "int8":
+            w = weight.to(torch.float32)
+            scales = (w.abs().amax(dim=1) / 127.0).clamp_min(1e-12).to(torch.float64)
+            with warnings.catch_warnings():  # quantized tensors are deprecated in favour of torchao (not installed)
+                warnings.simplefilter("ignore")
+                qw = torch.quantize_per_channel(w, scales, torch.zeros(len(w), dtype=torch.long), 0, torch.qint8)
+                self.packed = torch.ops.quantized.linear_prepack(qw, self.bias)
+        else:
+            self.weight = weight.to(torch.float32 if precision == "fp32" else torch.bfloat16).contiguous()
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """Apply to (N, K) fp32 input; fp32 output."""
+        if self.precision == "int8":
+            return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, False)
+        if self.precision == "fp32":
+            return torch.addmm(self.bias, x, self.weight.T)
+        return F.linear(x.to(torch.bfloat16), self.weight).float() + self.bias
+
+
 class FusedDecoder:
     """The folded weights of one ZeroEGGS model and a loop that unrolls them over frames."""
 
-    def __init__(self, model: ZeroEGGS, dtype: torch.dtype = torch.float32, chunk: int = 512) -> None:
+    def __init__(self, model: ZeroEGGS, precision: str = "fp32", chunk: int = 512) -> None:
         self.model = model
-        self.dtype = dtype
+        self.precision = precision
         self.chunk = int(chunk)
         lay = model.layout
         dec = model.generator.decoder
         gru = dec.gru
-        d = torch.float64  # fold in double precision, store in `dtype`
+        d = torch.float64  # fold in double precision, then store at `precision`
         H, P, Y = gru.hidden_size, lay.input_dim, lay.output_dim
         self.H, self.layers = H, gru.num_layers
         in_mean = model.anim_input_mean.to(d)
@@ -74,37 +112,19 @@ class FusedDecoder:
         w_hh_top = getattr(gru, f"weight_hh_l{top}").to(d)
         b_hh_top = getattr(gru, f"bias_hh_l{top}").to(d)
 
-        f32 = torch.float32
-        self.w_top = torch.cat([w_fold, w_hh_top, w_root]).to(dtype).contiguous()
-        self.b_top = torch.cat([b_fold, b_hh_top, b_root]).to(f32)
+        f32, p = torch.float32, precision
+        self.top = _Linear(torch.cat([w_fold, w_hh_top, w_root]), torch.cat([b_fold, b_hh_top, b_root]), p)
+        # chunk-wide matmuls (compute bound, a small share of the time) stay fp32 for accuracy
+        self.cond = _Linear(w_cond, b_cond, "fp32")
         self.w_pose = w_pose.to(f32)   # used once, for the given first pose
-        self.w_cond = w_cond.to(dtype)
-        self.b_cond = b_cond.to(f32)
         self.w_gaze = w_gaze.to(f32)
-        self.w_a = w_ih0[:, :H].to(dtype).contiguous()
-        self.w_ih = [None] + [getattr(gru, f"weight_ih_l{k}").to(dtype) for k in range(1, self.layers)]
-        self.b_ih = [None] + [getattr(gru, f"bias_ih_l{k}").to(f32) for k in range(1, self.layers)]
-        self.w_hh = [getattr(gru, f"weight_hh_l{k}").to(dtype) for k in range(self.layers)]
-        self.b_hh = [getattr(gru, f"bias_hh_l{k}").to(f32) for k in range(self.layers)]
-        self.w_out = (out_std[:, None] * w_o).to(dtype)
-        self.b_out = (b_o * out_std + out_mean).to(f32)
+        self.lin_a = _Linear(w_ih0[:, :H], None, p)
+        self.ih = [None] + [_Linear(getattr(gru, f"weight_ih_l{k}").to(d), getattr(gru, f"bias_ih_l{k}").to(d), p)
+                            for k in range(1, self.layers)]
+        self.hh = [_Linear(getattr(gru, f"weight_hh_l{k}").to(d), getattr(gru, f"bias_hh_l{k}").to(d), p)
+                   for k in range(self.layers)]
+        self.out = _Linear(out_std[:, None] * w_o, b_o * out_std + out_mean, "fp32")
         self.in_mean, self.in_std = in_mean.to(f32), in_std.to(f32)
-
-    def _mv(self, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor | None = None) -> torch.Tensor:
-        """x (B, K) @ w.T (+ b) in the weights' dtype, result fp32."""
-        y = x.to(w.dtype) @ w.T
-        y = y.float()
-        return y if b is None else y + b
-
-    @staticmethod
-    def _cell(gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-        """One GRU cell update from input and recurrent gate pre-activations (PyTorch's r, z, n order)."""
-        i_r, i_z, i_n = gi.chunk(3, dim=-1)
-        h_r, h_z, h_n = gh.chunk(3, dim=-1)
-        r = torch.sigmoid(i_r + h_r)
-        z = torch.sigmoid(i_z + h_z)
-        n = torch.tanh(i_n + r * h_n)
-        return n + z * (h - n)
 
     @torch.inference_mode()
     def run(self, audio: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor, root_pos: torch.Tensor,
@@ -119,54 +139,88 @@ class FusedDecoder:
         if style.dim() == 2:
             style = style[:, None, :].expand(batch, frames, style.shape[-1])
         f32 = torch.float32
-        first_pose, root_pos, root_rot = first_pose.to(f32), root_pos.to(f32), root_rot.to(f32)
-        gaze_target = gaze_target.to(f32)
+        first_pose = first_pose.to(f32)
         Y = first_pose.shape[-1]
         poses = torch.empty(batch, frames, Y)
-        rpos_seq = torch.empty(batch, frames, 3)
-        rrot_seq = torch.empty(batch, frames, 4)
-        poses[:, 0], rpos_seq[:, 0], rrot_seq[:, 0] = first_pose, root_pos, root_rot
+        poses[:, 0] = first_pose
+        # The character update runs in numpy float64 on (B, 3)/(B, 4) arrays: a few microseconds per
+        # frame where the same dozens of tiny torch ops would cost more than the matmuls at batch 1.
+        rpos_seq = np.empty((frames, batch, 3))
+        yaw_seq = np.empty((frames, batch))
+        rpos = root_pos.double().numpy().copy()
+        yaw = yaw_of(root_rot.double()).numpy().copy()
+        target = gaze_target.double().numpy()
+        rpos_seq[0], yaw_seq[0] = rpos, yaw
+        w_gaze = self.w_gaze.double().numpy().T.copy()  # (3, 4H)
 
-        gaze0 = gaze_in_root_space(gaze_target, root_pos, root_rot)
+        gaze0 = torch.from_numpy(_to_root(target, rpos, yaw)).float()
         pose_in0 = (torch.cat([first_pose, gaze0], -1) - self.in_mean) / self.in_std
         state = model.generator.initializer(pose_in0, style[:, 0].to(f32))
-        hs = [state[k] for k in range(self.layers)]
-        rpos, rrot = root_pos, root_rot
+        hs = [state[k].contiguous() for k in range(self.layers)]
         dt = model.dt
-        tops = torch.empty(batch, self.chunk, H)
+        tops = torch.empty(self.chunk, batch, H)  # frame-major, so each frame's state is contiguous
+        H3, H4, H7 = 3 * H, 4 * H, 7 * H
         for start in range(0, frames, self.chunk):
             stop = min(frames, start + self.chunk)
             speech = encode_speech_range(model, audio, start, stop)
             cond = torch.cat([speech, style[:, start:stop].to(f32)], -1)
-            pre_cond = self._mv(cond.reshape(-1, cond.shape[-1]), self.w_cond, self.b_cond).reshape(batch, stop - start, -1)
+            pre_cond = self.cond(cond.reshape(-1, cond.shape[-1])).reshape(batch, stop - start, H4)
+            pre_cond = pre_cond.transpose(0, 1).contiguous()  # (chunk, B, 4H)
             for i in range(max(start, 1), stop):
                 # The frame before i: its pose enters through the top state (folded), its root through gaze.
-                m = self._mv(hs[-1], self.w_top, self.b_top)
-                gh_top = m[:, 4 * H: 7 * H]
+                m = self.top(hs[-1])
+                gh_top = m[:, H4:H7]
                 if i == 1:
-                    pre = pose_in0 @ self.w_pose.T
+                    pre = torch.addmm(pre_cond[i - start], pose_in0, self.w_pose.T)
                 else:
-                    vel = m[:, 7 * H:]
-                    rpos, rrot = integrate_root(rpos, rrot, vel[:, :3], vel[:, 3:6], dt)
-                    rpos_seq[:, i - 1], rrot_seq[:, i - 1] = rpos, rrot
-                    pre = m[:, : 4 * H] + gaze_in_root_space(gaze_target, rpos, rrot) @ self.w_gaze.T
-                pre = pre + pre_cond[:, i - start]
-                a = F.elu(pre[:, :H])
-                gi = self._mv(a, self.w_a) + pre[:, H:]
+                    vel = m[:, H7:].double().numpy()
+                    rpos, yaw = _root_step(rpos, yaw, vel, dt)
+                    rpos_seq[i - 1], yaw_seq[i - 1] = rpos, yaw
+                    gz = torch.from_numpy(_to_root(target, rpos, yaw) @ w_gaze).float()
+                    pre = m[:, :H4] + pre_cond[i - start] + gz
+                gi = self.lin_a(F.elu(pre[:, :H])).add_(pre[:, H:])
                 new = []
                 for k in range(self.layers):
                     if k > 0:
-                        gi = self._mv(new[-1], self.w_ih[k], self.b_ih[k])
-                    gh = gh_top if k == self.layers - 1 else self._mv(hs[k], self.w_hh[k], self.b_hh[k])
-                    new.append(self._cell(gi, gh, hs[k]))
+                        gi = self.ih[k](new[-1])
+                    gh = gh_top if k == self.layers - 1 else self.hh[k](hs[k])
+                    out = tops[i - start] if k == self.layers - 1 else None
+                    new.append(_gru_cell(gi, gh, hs[k], H, out))
                 hs = new
-                tops[:, i - start] = hs[-1]
             lo = max(start, 1)
             if stop > lo:
-                flat = tops[:, lo - start: stop - start].reshape(-1, H)
-                poses[:, lo:stop] = self._mv(flat, self.w_out, self.b_out).reshape(batch, stop - lo, Y)
+                flat = tops[lo - start: stop - start].transpose(0, 1).reshape(-1, H)
+                poses[:, lo:stop] = self.out(flat).reshape(batch, stop - lo, Y)
         if frames > 1:
-            last = poses[:, -1]
-            rpos, rrot = integrate_root(rpos, rrot, last[:, :3], last[:, 3:6], dt)
-            rpos_seq[:, -1], rrot_seq[:, -1] = rpos, rrot
-        return {"pose": poses, "root_pos": rpos_seq, "root_rot": rrot_seq}
+            last = poses[:, -1].double().numpy()
+            rpos, yaw = _root_step(rpos, yaw, last[:, :6], dt)
+            rpos_seq[-1], yaw_seq[-1] = rpos, yaw
+        return {"pose": poses, "root_pos": torch.from_numpy(rpos_seq.transpose(1, 0, 2)).float(),
+                "root_rot": quat_from_yaw(torch.from_numpy(yaw_seq.T)).float()}
+
+
+def _gru_cell(gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor, H: int, out: torch.Tensor | None) -> torch.Tensor:
+    """GRU update from input and recurrent gate pre-activations (PyTorch's r, z, n order), in 5 ops."""
+    rz = torch.sigmoid(gi[:, : 2 * H] + gh[:, : 2 * H])
+    n = torch.tanh(torch.addcmul(gi[:, 2 * H:], rz[:, :H], gh[:, 2 * H:]))
+    # h' = (1 - z) n + z h = lerp(n, h, z)
+    if out is None:
+        return torch.lerp(n, h, rz[:, H:])
+    return torch.lerp(n, h, rz[:, H:], out=out)
+
+
+def _rotate_yaw(cos: np.ndarray, sin: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate (B, 3) vectors about +y by angles given by their cosines and sines (B,)."""
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    return np.stack([cos * x + sin * z, y, cos * z - sin * x], axis=1)
+
+
+def _to_root(target: np.ndarray, rpos: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """World points (B, 3) in the yaw-only root frames (as `zeggs.gaze_in_root_space`)."""
+    return _rotate_yaw(np.cos(yaw), -np.sin(yaw), target - rpos)
+
+
+def _root_step(rpos: np.ndarray, yaw: np.ndarray, vel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """`zeggs.integrate_root` in numpy: vel (B, 6) = root_vel | root_vrt, in the previous root's space."""
+    new_pos = rpos + _rotate_yaw(np.cos(yaw), np.sin(yaw), vel[:, :3] * dt)
+    return new_pos, yaw + vel[:, 4] * dt
