@@ -79,11 +79,12 @@ def apply_overrides(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:
             raise UserError(f"arguments must look like key=value, got {item!r}")
         key, value = item.split("=", 1)
         head = key.split(".")[0]
-        if head in cfg.generate:
+        # `audio=x.wav` is generate.audio, `audio.sample_rate=8000` the audio config group
+        nested = "." in key and not isinstance(cfg.generate.get(head), DictConfig)
+        if head in cfg.generate and not nested:
             key = f"generate.{key}"
-        elif head not in cfg or head == "generate":
-            if head != "generate":
-                raise UserError(f"unknown option {key!r} (see conf/generate/default.yaml)")
+        elif head not in cfg:
+            raise UserError(f"unknown option {key!r} (see conf/generate/default.yaml)")
         dotlist.append(f"{key}={value}")
     try:
         merged = OmegaConf.merge(cfg, OmegaConf.from_dotlist(dotlist))

@@ -11,7 +11,7 @@
   recurrent gates and the 6 root-velocity outputs the character update needs;
 - the full 1131-d pose is decoded after each chunk from the stored top states in one matmul.
 
-Per frame that leaves four matrix-vector products and the GRU gate arithmetic; the (yaw-only) character
+Per frame that leaves three matrix-vector products (for two GRU layers) and the GRU gate arithmetic; the (yaw-only) character
 update runs in numpy on a few numbers per take. The speech encoder is
 run chunk by chunk with as much context as its receptive field needs, so the result is the same as
 encoding the whole clip at once while memory stays bounded by the chunk size (plus the output itself).
@@ -119,10 +119,13 @@ class FusedDecoder:
         self.w_pose = w_pose.to(f32)   # used once, for the given first pose
         self.w_gaze = w_gaze.to(f32)
         self.lin_a = _Linear(w_ih0[:, :H], None, p)
-        self.ih = [None] + [_Linear(getattr(gru, f"weight_ih_l{k}").to(d), getattr(gru, f"bias_ih_l{k}").to(d), p)
-                            for k in range(1, self.layers)]
-        self.hh = [_Linear(getattr(gru, f"weight_hh_l{k}").to(d), getattr(gru, f"bias_hh_l{k}").to(d), p)
-                   for k in range(self.layers)]
+        # Layer k's new state feeds both layer k+1's input gates (this frame) and its own recurrent
+        # gates (next frame): one matmul with the two weight matrices stacked.
+        gw = {name: getattr(gru, name).to(d) for name, _ in gru.named_parameters()}
+        self.hh = [_Linear(gw[f"weight_hh_l{k}"], gw[f"bias_hh_l{k}"], "fp32") for k in range(self.layers)]
+        self.stacked = [None] + [_Linear(torch.cat([gw[f"weight_ih_l{k}"], gw[f"weight_hh_l{k - 1}"]]),
+                                         torch.cat([gw[f"bias_ih_l{k}"], gw[f"bias_hh_l{k - 1}"]]), p)
+                                 for k in range(1, self.layers)]
         self.out = _Linear(out_std[:, None] * w_o, b_o * out_std + out_mean, "fp32")
         self.in_mean, self.in_std = in_mean.to(f32), in_std.to(f32)
 
@@ -157,6 +160,7 @@ class FusedDecoder:
         pose_in0 = (torch.cat([first_pose, gaze0], -1) - self.in_mean) / self.in_std
         state = model.generator.initializer(pose_in0, style[:, 0].to(f32))
         hs = [state[k].contiguous() for k in range(self.layers)]
+        gh_next = [self.hh[k](hs[k]) for k in range(self.layers - 1)]  # recurrent gates of the lower layers
         dt = model.dt
         tops = torch.empty(self.chunk, batch, H)  # frame-major, so each frame's state is contiguous
         H3, H4, H7 = 3 * H, 4 * H, 7 * H
@@ -179,14 +183,13 @@ class FusedDecoder:
                     gz = torch.from_numpy(_to_root(target, rpos, yaw) @ w_gaze).float()
                     pre = m[:, :H4] + pre_cond[i - start] + gz
                 gi = self.lin_a(F.elu(pre[:, :H])).add_(pre[:, H:])
-                new = []
+                top_k = self.layers - 1
                 for k in range(self.layers):
-                    if k > 0:
-                        gi = self.ih[k](new[-1])
-                    gh = gh_top if k == self.layers - 1 else self.hh[k](hs[k])
-                    out = tops[i - start] if k == self.layers - 1 else None
-                    new.append(_gru_cell(gi, gh, hs[k], H, out))
-                hs = new
+                    gh = gh_top if k == top_k else gh_next[k]
+                    hs[k] = _gru_cell(gi, gh, hs[k], H, tops[i - start] if k == top_k else None)
+                    if k < top_k:
+                        both = self.stacked[k + 1](hs[k])
+                        gi, gh_next[k] = both[:, :H3], both[:, H3:]
             lo = max(start, 1)
             if stop > lo:
                 flat = tops[lo - start: stop - start].transpose(0, 1).reshape(-1, H)

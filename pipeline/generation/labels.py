@@ -42,14 +42,14 @@ def build(checkpoint: str | Path, features_dir: str | Path, window: int, out: st
 
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
-    """The CLI: `model=<variant>` (default all) picks models/<variant>/checkpoint.pt."""
+    """The CLI: `model=<variant>` (default all) picks models/<variant>/checkpoint.pt; `out=PATH` the table."""
     args = list(sys.argv[1:] if argv is None else argv)
-    models = [a.split("=", 1)[1] for a in args if a.startswith("model=")]
-    rest = [a for a in args if not a.startswith("model=")]
+    picked = {k: a.split("=", 1)[1] for a in args for k in ("model", "out") if a.startswith(f"{k}=")}
+    rest = [a for a in args if not a.startswith(("model=", "out="))]
     _, cfg = stage_config(["set=heldout"] + rest)
-    variant = models[0] if models else "all"
+    variant = picked.get("model", "all")
     build(Path(cfg.paths.models) / variant / "checkpoint.pt", Path(cfg.paths.processed) / "features",
-          int(cfg.generate.label_window))
+          int(cfg.generate.label_window), picked.get("out"))
 
 
 if __name__ == "__main__":

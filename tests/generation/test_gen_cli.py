@@ -73,3 +73,14 @@ def test_cli_blend_transitions_and_pca(ws, tmp_path) -> None:
     assert np.load(tmp_path / "trans.npy").shape == (180, ws.model.style_dim)
     for name in ("blend", "trans", "pca"):
         assert bvh_mod.read_bvh(tmp_path / f"{name}.bvh").n_frames == 180
+
+
+def test_overrides_route_to_generate_or_to_other_groups() -> None:
+    from pipeline.generate import default_config
+
+    cfg = default_config(["audio=a.wav", "audio.loudness_lufs=-23", "seed=9", "pca.amount=2", "features.gaze_distance=50"])
+    assert cfg.generate.audio == "a.wav" and cfg.audio.loudness_lufs == -23
+    assert cfg.generate.seed == 9 and cfg.generate.pca.amount == 2 and cfg.features.gaze_distance == 50
+    assert cfg.generate.frames is None
+    assert default_config(["frames=250 850"]).generate.frames == "250 850"
+    assert list(default_config(["style=[a.bvh,b.bvh]"]).generate.style) == ["a.bvh", "b.bvh"]

@@ -45,13 +45,19 @@ def test_fused_loop_matches_unroll(layers, per_frame, chunk) -> None:
         assert (out[key] - ref[key]).abs().max().item() <= 1e-5 * max(scale, 1.0), key
 
 
-def test_bf16_weights_stay_close() -> None:
+@pytest.mark.parametrize("precision", ["bf16", "int8"])
+def test_reduced_precision_weights_stay_close(precision) -> None:
     m = _model(2)
     audio, style, pose, rpos, rrot, gaze = _inputs(m, 2, 120, False)
     ref = FusedDecoder(m).run(audio, style, pose, rpos, rrot, gaze)
-    low = FusedDecoder(m, dtype=torch.bfloat16).run(audio, style, pose, rpos, rrot, gaze)
+    low = FusedDecoder(m, precision).run(audio, style, pose, rpos, rrot, gaze)
     err = (low["pose"] - ref["pose"]).abs().max().item()
     assert 0 < err < 0.05 * ref["pose"].abs().max().item()
+
+
+def test_unknown_precision() -> None:
+    with pytest.raises(ValueError):
+        FusedDecoder(_model(1), "fp8")
 
 
 @pytest.mark.parametrize("start,stop", [(0, 20), (7, 93), (80, 120), (0, 120)])

@@ -1,0 +1,153 @@
+"""Generation speed of the paper-size ZeroEGGS (random weights) on the CPU: `python benchmarks/generate.py`.
+
+Batch 1: 600 frames of speech with a 600-frame style example (style and speech encoding included;
+audio and BVH feature extraction timed apart), for the training-code loop (`ZeroEGGS.unroll`), the
+fused inference loop in fp32, and with bf16 / int8 weights in the per-frame matmuls. Batched: 64 clips
+generated in one batch. Prints key=value lines; `max_abs_err_vs_fp32` is the largest absolute
+difference of the raw pose output (y, 600 frames) between the fastest reduced-precision loop and fp32,
+`rel_err_vs_fp32` the same divided by the fp32 output's standard deviation.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+import torch
+from omegaconf import OmegaConf
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from pipeline import audio as audio_mod  # noqa: E402
+from pipeline.generation.decoder import FusedDecoder  # noqa: E402
+from pipeline.model.zeggs import build_model  # noqa: E402
+from pipeline.motion import bvh as bvh_mod  # noqa: E402
+from pipeline.motion.features import extract  # noqa: E402
+
+
+def _timed(fn, repeats: int) -> tuple[float, object]:
+    """Median wall time (s) over `repeats` calls, and the last result."""
+    times, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def main() -> None:
+    """Run the benchmark and print key=value lines."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=600)
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--batch-frames", type=int, default=600)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--skip-unroll", action="store_true", help="skip the slow training-code loop")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    frames = args.frames
+    cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "model" / "zeggs.yaml"))
+    acfg = OmegaConf.load(ROOT / "conf" / "audio" / "zeggs.yaml")
+    fcfg = OmegaConf.load(ROOT / "conf" / "features" / "default.yaml")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        # inputs on disk, as a user would give them
+        clip = bvh_mod.synthetic_bvh(75, frames, seed=1)
+        bvh_path = Path(tmp) / "style.bvh"
+        bvh_mod.write_bvh(bvh_path, clip)
+        sr = int(acfg.sample_rate)
+        t = np.arange(int(frames / 60 * sr)) / sr
+        rng = np.random.default_rng(0)
+        wav = 0.3 * np.clip(np.sin(2 * np.pi * 3 * t), 0, None) * rng.standard_normal(t.size)
+        wav_path = Path(tmp) / "speech.wav"
+        sf.write(str(wav_path), wav.astype(np.float32), sr, subtype="PCM_16")
+
+        def bvh_features() -> np.ndarray:
+            b = bvh_mod.read_bvh(bvh_path)
+            q, p = bvh_mod.bvh_to_local(b)
+            # the synthetic skeleton's joints 3 and 5 stand in for Spine2 and Head
+            return extract(q, p, b.parents, b.names, 1 / 60, spine_joint=b.names[3], head_joint=b.names[5],
+                           gaze_distance=float(fcfg.gaze_distance)).anim.astype(np.float32)
+
+        def audio_features() -> np.ndarray:
+            return audio_mod.file_features(wav_path, acfg, fps=60.0, n_frames=frames)
+
+        bvh_features(), audio_features()  # warm-up: imports, filterbank, first-call costs
+        t_bvh, style_anim = _timed(bvh_features, args.repeats)
+        t_audio, speech = _timed(audio_features, args.repeats)
+
+    model = build_model(cfg, n_joints=75, audio_dim=81).eval()
+    n_params = sum(p.numel() for p in model.parameters())
+    style_x = torch.from_numpy(style_anim)[None]
+    audio_x = torch.from_numpy(speech)[None]
+    pose0 = style_x[:, 0, : model.layout.output_dim]
+    rpos, rrot = torch.zeros(1, 3), torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    gaze = torch.tensor([[0.0, 0.0, 100.0]])
+
+    def run_unroll():
+        with torch.inference_mode():
+            mu, _ = model.encode_style(style_x)
+            return model.unroll(model.encode_speech(audio_x), mu, pose0, rpos, rrot, gaze)["pose"]
+
+    decoders = {p: FusedDecoder(model, p) for p in ("fp32", "bf16", "int8")}
+
+    def run_fused(precision: str, batch: int = 1, n: int = frames):
+        dec = decoders[precision]
+        with torch.inference_mode():
+            mu, _ = model.encode_style(style_x.expand(batch, -1, -1))
+            return dec.run(audio_x[:, :n].expand(batch, -1, -1), mu, pose0.expand(batch, -1), rpos.expand(batch, -1),
+                           rrot.expand(batch, -1), gaze.expand(batch, -1))["pose"]
+
+    print(f"params={n_params}")
+    print(f"threads={torch.get_num_threads()}")
+    # the machine is shared: a load above the core count inflates every figure below
+    print(f"loadavg_1min_start={os.getloadavg()[0]:.2f}")
+    print(f"feature_extraction_ms={1e3 * (t_bvh + t_audio):.1f}")
+    print(f"feature_extraction_bvh_ms={1e3 * t_bvh:.1f}")
+    print(f"feature_extraction_audio_ms={1e3 * t_audio:.1f}")
+    run_fused("fp32", n=32)  # warm-up (allocator, oneDNN kernels)
+    t_fp32, ref = _timed(lambda: run_fused("fp32"), args.repeats)
+    if not args.skip_unroll:
+        t_unroll, base = _timed(run_unroll, max(1, args.repeats - 1))
+        print(f"ms_per_frame_b1_unroll_fp32={1e3 * t_unroll / frames:.3f}")
+        print(f"max_abs_err_fused_fp32_vs_unroll={(ref - base).abs().max().item():.3g}")
+    print(f"ms_per_frame_b1_fp32={1e3 * t_fp32 / frames:.3f}")
+    best = ("fp32", t_fp32, ref)
+    for precision in ("bf16", "int8"):
+        run_fused(precision, n=32)
+        t_p, out = _timed(lambda: run_fused(precision), args.repeats)
+        err = (out - ref).abs().max().item()
+        print(f"ms_per_frame_b1_{precision}={1e3 * t_p / frames:.3f}")
+        print(f"max_abs_err_{precision}_vs_fp32={err:.3g}")
+        if t_p < best[1]:
+            best = (precision, t_p, out)
+    err = (best[2] - ref).abs().max().item()
+    print(f"precision_b1={best[0]}")
+    print(f"ms_per_frame_b1={1e3 * best[1] / frames:.3f}")
+    print(f"ms_per_frame_b1_with_features={1e3 * (best[1] + t_bvh + t_audio) / frames:.3f}")
+    print(f"max_abs_err_vs_fp32={err:.3g}")
+    print(f"rel_err_vs_fp32={err / ref.std().item():.3g}")
+    print(f"fp32_output_std={ref.std().item():.3g}")
+
+    n, batch = args.batch_frames, args.batch
+    rates = {}
+    for precision in ("int8", "bf16"):
+        run_fused(precision, batch=batch, n=8)
+        t_b, _ = _timed(lambda: run_fused(precision, batch=batch, n=n), 1)
+        rates[precision] = batch * n / t_b
+        print(f"frames_per_s_b{batch}_{precision}={rates[precision]:.0f}")
+    print(f"frames_per_s_b64={max(rates.values()):.0f}")
+    print(f"loadavg_1min_end={os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
