@@ -32,7 +32,8 @@ kl:                               # weight = min(max_weight, logistic(growth * (
   growth: 0.01
 precision: fp32                   # fp32 or bf16 (autocast of the model's forward pass)
 device: auto                      # auto (cuda if present), cpu or cuda
-threads: 0                        # torch CPU threads; 0 keeps torch's default
+threads: 1                        # torch CPU threads (0: torch's default). One thread: on a busy 2-core
+                                  # machine two threads contend and run up to 10x slower
 eval:                             # held-out loss after training (style mean, temperature 0)
   batches: 4
   batch_size: 16

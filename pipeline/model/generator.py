@@ -6,7 +6,8 @@ The update-character-state block that closes the loop lives in `pipeline.model.z
 
 The GRU keeps nn.GRU's parameters (and state-dict layout) but is stepped by hand: the speech/style part
 of every frame's input is projected for the whole sequence in one matrix product before the loop, so each
-step multiplies only the pose and hidden parts (same maths as nn.GRU, fewer and larger kernels).
+step multiplies only the pose and hidden parts (same maths as nn.GRU, fewer and larger kernels); the
+weights used at every frame get their gradient in one product over all frames (`_Tap`).
 """
 from __future__ import annotations
 
@@ -35,19 +36,78 @@ class HiddenStateInitializer(nn.Module):
         return out.reshape(out.shape[0], self.gru_layers, -1).transpose(0, 1).contiguous()
 
 
+class _Tap(torch.autograd.Function):
+    """Gradient sink of one weight used at every frame: sums the frames' outer products in one matrix product.
+
+    Per-frame weight gradients (B-row products written into a full-size gradient at every frame) are
+    memory-bound; collecting (input, output-gradient) pairs and multiplying once is compute-bound.
+    """
+
+    @staticmethod
+    def forward(ctx, weight: torch.Tensor, store: list) -> torch.Tensor:  # type: ignore[override]
+        ctx.store = store
+        ctx.dtype = weight.dtype
+        return weight.new_zeros(())
+
+    @staticmethod
+    def backward(ctx, _: torch.Tensor):  # type: ignore[override]
+        xs, gs = zip(*ctx.store)
+        ctx.store.clear()
+        grad = torch.cat(gs).t().to(ctx.dtype) @ torch.cat(xs).to(ctx.dtype)
+        return grad, None
+
+
+class _DeferredLinear(torch.autograd.Function):
+    """x W^T whose weight gradient is left to the weight's _Tap (only the input gradient is computed here)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, token: torch.Tensor, store: list) -> torch.Tensor:  # type: ignore[override]
+        ctx.save_for_backward(x, weight)
+        ctx.store = store
+        return x.to(weight.dtype) @ weight.t()
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor):  # type: ignore[override]
+        x, weight = ctx.saved_tensors
+        g = g.to(weight.dtype)
+        ctx.store.append((x, g))
+        return (g @ weight).to(x.dtype), None, torch.zeros((), dtype=weight.dtype, device=weight.device), None
+
+
+class StepWeight:
+    """A weight multiplied at every frame: plain F.linear without autograd, deferred weight gradient with it."""
+
+    def __init__(self, weight: torch.Tensor) -> None:
+        self.weight = weight
+        self.deferred = torch.is_grad_enabled() and weight.requires_grad
+        if self.deferred:
+            self.store: list = []
+            self.token = _Tap.apply(weight, self.store)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """x W^T."""
+        if self.deferred:
+            return _DeferredLinear.apply(x, self.weight, self.token, self.store)
+        return F.linear(x.to(self.weight.dtype), self.weight)
+
+
 @dataclass
 class Prepared:
     """Per-sequence precomputation: conditioning projections per frame (B, .) and the pose/hidden weight blocks."""
 
     inp_cond: tuple[torch.Tensor, ...]  # per frame (unbound once: indexing [:, t] in the loop would
     gru_cond: tuple[torch.Tensor, ...]  # make autograd zero-fill a full (B, T, .) gradient every step)
-    w_inp_pose: torch.Tensor
-    w_ih0_hp: torch.Tensor
+    w_inp_pose: StepWeight
+    w_ih0_hp: StepWeight
+    w_hh: list[StepWeight]
+    w_ih: list[StepWeight]  # layers 1.. (layer 0's input weight is split above)
+    w_out: StepWeight
 
 
-def _gru_cell(gi: torch.Tensor, h: torch.Tensor, w_hh: torch.Tensor, b_hh: torch.Tensor) -> torch.Tensor:
+def _gru_cell(gi: torch.Tensor, h: torch.Tensor, w_hh: StepWeight, b_hh: torch.Tensor) -> torch.Tensor:
     """nn.GRU's update: r, z from input+hidden, n = tanh(i_n + r * h_n), h' = (1 - z) n + z h."""
-    gh = F.linear(h, w_hh, b_hh)
+    # Gates in fp32 even under bf16 autocast: the state is carried over hundreds of frames.
+    gi, gh = gi.float(), w_hh(h).float() + b_hh
     i_r, i_z, i_n = gi.chunk(3, dim=-1)
     h_r, h_z, h_n = gh.chunk(3, dim=-1)
     r = torch.sigmoid(i_r + h_r)
@@ -72,21 +132,30 @@ class RecurrentDecoder(nn.Module):
         """Project the conditioning (speech, style) of all frames (B, T, C) at once."""
         p, h = self.pose_dim, self.hidden_dim
         w_ih0 = self.gru.weight_ih_l0  # input order [hidden, pose, speech, style]
-        return Prepared(inp_cond=F.linear(cond, self.inp.weight[:, p:], self.inp.bias).unbind(1),
-                        gru_cond=F.linear(cond, w_ih0[:, h + p:], self.gru.bias_ih_l0).unbind(1),
-                        w_inp_pose=self.inp.weight[:, :p], w_ih0_hp=w_ih0[:, : h + p])
+        w_inp_pose, w_ih0_hp = self.inp.weight[:, :p], w_ih0[:, : h + p]
+        per_frame = [w_inp_pose, w_ih0_hp, self.out.weight]
+        per_frame += [getattr(self.gru, f"weight_hh_l{k}") for k in range(self.layers)]
+        per_frame += [getattr(self.gru, f"weight_ih_l{k}") for k in range(1, self.layers)]
+        if torch.is_autocast_enabled(cond.device.type):
+            # cast the per-frame weights once per sequence, not at every frame
+            dtype = torch.get_autocast_dtype(cond.device.type)
+            per_frame = [w.to(dtype) for w in per_frame]
+        w = [StepWeight(x) for x in per_frame]
+        n = self.layers
+        return Prepared(inp_cond=F.linear(cond, self.inp.weight[:, p:], self.inp.bias).float().unbind(1),
+                        gru_cond=F.linear(cond, w_ih0[:, h + p:], self.gru.bias_ih_l0).float().unbind(1),
+                        w_inp_pose=w[0], w_ih0_hp=w[1], w_out=w[2], w_hh=w[3:3 + n], w_ih=[None, *w[3 + n:]])
 
     def step_prepared(self, pose: torch.Tensor, prep: Prepared, t: int,
                       state: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """Frame t: normalised pose input (B, pose_dim) and per-layer states -> normalised output, new states."""
-        hid = F.elu(F.linear(pose, prep.w_inp_pose) + prep.inp_cond[t])
-        gi = F.linear(torch.cat([hid, pose], dim=-1), prep.w_ih0_hp) + prep.gru_cond[t]
-        new = [_gru_cell(gi, state[0], self.gru.weight_hh_l0, self.gru.bias_hh_l0)]
+        hid = F.elu(prep.w_inp_pose(pose).float() + prep.inp_cond[t])
+        gi = prep.w_ih0_hp(torch.cat([hid, pose], dim=-1)).float() + prep.gru_cond[t]
+        new = [_gru_cell(gi, state[0], prep.w_hh[0], self.gru.bias_hh_l0)]
         for layer in range(1, self.layers):
-            gi = F.linear(new[-1], getattr(self.gru, f"weight_ih_l{layer}"), getattr(self.gru, f"bias_ih_l{layer}"))
-            new.append(_gru_cell(gi, state[layer], getattr(self.gru, f"weight_hh_l{layer}"),
-                                 getattr(self.gru, f"bias_hh_l{layer}")))
-        return self.out(new[-1]), new
+            gi = prep.w_ih[layer](new[-1]).float() + getattr(self.gru, f"bias_ih_l{layer}")
+            new.append(_gru_cell(gi, state[layer], prep.w_hh[layer], getattr(self.gru, f"bias_hh_l{layer}")))
+        return prep.w_out(new[-1]).float() + self.out.bias, new
 
     def step(self, pose: torch.Tensor, cond: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """One step without precomputation: pose (B, pose_dim), cond (B, C), state (layers, B, H)."""

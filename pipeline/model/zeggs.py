@@ -159,6 +159,7 @@ class ZeroEGGS(nn.Module):
         # The loop over frames is the model itself: each frame is fed the previous output.
         for i in range(1, frames):
             out, state = dec.step_prepared(pose_input(pose, rpos, cos, sin), prep, i, state)
+            out = out.float()  # the character state stays fp32 under bf16 autocast
             outs.append(out)
             pose = out * out_std + out_mean
             rpos = rpos + rotate_yaw(cos, sin, (out[:, lay.root_vel] * vel_std + vel_mean) * dt)

@@ -12,7 +12,7 @@ from pipeline.model.zeggs import ZeroEGGS, build_model, integrate_root
 from pipeline.motion import features
 from pipeline.motion.torch_rotations import quat_inv, quat_rotate
 
-from model_takes import PARENTS, SMALL, walking_take
+from model_takes import SMALL, walking_take
 
 def test_root_integration_inverts_feature_velocities():
     take = walking_take()
@@ -142,3 +142,29 @@ def test_vectorised_root_trajectory_equals_stepwise_integration():
         pos, quat = integrate_root(pos, quat, vel[:, t], vrt[:, t], 1 / 60)
         assert torch.allclose(all_pos[:, t], pos, atol=1e-4)
         assert torch.allclose((all_rot[:, t] * quat).sum(-1).abs(), torch.ones(2), atol=1e-6)
+
+
+def test_deferred_weight_gradients_equal_plain_autograd(monkeypatch):
+    import pipeline.model.generator as gen
+
+    torch.manual_seed(0)
+    model = build_model(SMALL).double().eval()
+    in_dim = features.input_dim(6)
+    args = (torch.randn(3, 12, 5).double(), torch.randn(3, 20, in_dim).double(), torch.randn(3, in_dim - 3).double(),
+            torch.zeros(3, 3).double(), torch.tensor([[1.0, 0, 0, 0]]).double().expand(3, 4), torch.randn(3, 3).double())
+
+    def grads():
+        model.zero_grad()
+        out = model(*args, temperature=0.0)
+        (out["pose"].sin().sum() + out["root_pos"].sum()).backward()
+        return {n: p.grad.clone() for n, p in model.named_parameters()}
+
+    deferred = grads()
+
+    def plain(self, weight):
+        self.weight, self.deferred = weight, False
+
+    monkeypatch.setattr(gen.StepWeight, "__init__", plain)
+    reference = grads()
+    for name, g in reference.items():
+        assert torch.allclose(deferred[name], g, atol=1e-10), name
