@@ -104,7 +104,7 @@ def hand_trajectories(tracks: Mapping[str, np.ndarray], title: str, path: Path, 
 
 def training_curves(variant: str, curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: Path,
                     dpi: int = 110) -> Path:
-    """Every loss term over iterations, one panel per term (log scale where every value is positive)."""
+    """Every loss term over iterations, one panel per term (log scale for positive curves spanning a decade)."""
     plt = _pyplot()
     n = len(curves)
     cols = min(4, n)
@@ -112,7 +112,8 @@ def training_curves(variant: str, curves: Mapping[str, tuple[np.ndarray, np.ndar
     fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False)
     for ax, (term, (x, y)) in zip(axes.ravel(), curves.items()):
         ax.plot(x, y, linewidth=1.0)
-        if np.all(np.asarray(y) > 0):
+        y = np.asarray(y, dtype=np.float64)
+        if np.all(y > 0) and y.max() > 10 * y.min():  # log scale only where a curve spans a decade
             ax.set_yscale("log")
         ax.set_title(term, fontsize=9)
         ax.set_xlabel("iteration", fontsize=8)
