@@ -2,7 +2,8 @@
 
 Batch 1: 600 frames of speech with a 600-frame style example (style and speech encoding included;
 audio and BVH feature extraction timed apart), for the training-code loop (`ZeroEGGS.unroll`), the
-fused inference loop in fp32, and with bf16 / int8 weights in the per-frame matmuls. Batched: 64 clips
+fused inference loop in fp32, and with bf16 / int8 weights in the per-frame matmuls, each with the
+frame loop on all threads or on one (`_loop1thread`: the process still has 2; chunk-wide work uses both). Batched: 64 clips
 generated in one batch. Prints key=value lines; `max_abs_err_vs_fp32` is the largest absolute
 difference of the raw pose output (y, 600 frames) between the fastest reduced-precision loop and fp32,
 `rel_err_vs_fp32` the same divided by the fp32 output's standard deviation.
@@ -47,12 +48,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--batch", type=int, default=64)
-    ap.add_argument("--batch-frames", type=int, default=600)
+    ap.add_argument("--batch-frames", type=int, default=120, help="frames per clip in the batched run (a rate)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-unroll", action="store_true", help="skip the slow training-code loop")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)  # as the generation CLI does
     torch.manual_seed(0)
     frames = args.frames
     cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "model" / "zeggs.yaml"))
@@ -98,10 +100,10 @@ def main() -> None:
             mu, _ = model.encode_style(style_x)
             return model.unroll(model.encode_speech(audio_x), mu, pose0, rpos, rrot, gaze)["pose"]
 
-    decoders = {p: FusedDecoder(model, p) for p in ("fp32", "bf16", "int8")}
+    decoders = {(p, lt): FusedDecoder(model, p, loop_threads=lt) for p in ("fp32", "bf16", "int8") for lt in (None, 1)}
 
-    def run_fused(precision: str, batch: int = 1, n: int = frames):
-        dec = decoders[precision]
+    def run_fused(precision: str, batch: int = 1, n: int = frames, loop_threads: int | None = None):
+        dec = decoders[(precision, loop_threads)]
         with torch.inference_mode():
             mu, _ = model.encode_style(style_x.expand(batch, -1, -1))
             return dec.run(audio_x[:, :n].expand(batch, -1, -1), mu, pose0.expand(batch, -1), rpos.expand(batch, -1),
@@ -121,30 +123,32 @@ def main() -> None:
         print(f"ms_per_frame_b1_unroll_fp32={1e3 * t_unroll / frames:.3f}")
         print(f"max_abs_err_fused_fp32_vs_unroll={(ref - base).abs().max().item():.3g}")
     print(f"ms_per_frame_b1_fp32={1e3 * t_fp32 / frames:.3f}")
-    best = ("fp32", t_fp32, ref)
-    for precision in ("bf16", "int8"):
-        run_fused(precision, n=32)
-        t_p, out = _timed(lambda: run_fused(precision), args.repeats)
-        err = (out - ref).abs().max().item()
-        print(f"ms_per_frame_b1_{precision}={1e3 * t_p / frames:.3f}")
-        print(f"max_abs_err_{precision}_vs_fp32={err:.3g}")
-        if t_p < best[1]:
-            best = (precision, t_p, out)
-    err = (best[2] - ref).abs().max().item()
-    print(f"precision_b1={best[0]}")
-    print(f"ms_per_frame_b1={1e3 * best[1] / frames:.3f}")
-    print(f"ms_per_frame_b1_with_features={1e3 * (best[1] + t_bvh + t_audio) / frames:.3f}")
+    best = ("fp32", None, t_fp32, ref)
+    for precision, lt in (("fp32", 1), ("bf16", None), ("bf16", 1), ("int8", None), ("int8", 1)):
+        run_fused(precision, n=32, loop_threads=lt)
+        t_p, out = _timed(lambda: run_fused(precision, loop_threads=lt), args.repeats)
+        tag = precision + ("_loop1thread" if lt else "")
+        print(f"ms_per_frame_b1_{tag}={1e3 * t_p / frames:.3f}")
+        if precision != "fp32":
+            print(f"max_abs_err_{tag}_vs_fp32={(out - ref).abs().max().item():.3g}")
+        if t_p < best[2] and precision != "fp32":
+            best = (precision, lt, t_p, out)
+    err = (best[3] - ref).abs().max().item()
+    print(f"config_b1={best[0]}" + (f"_loop{best[1]}thread" if best[1] else ""))
+    print(f"ms_per_frame_b1={1e3 * best[2] / frames:.3f}")
+    print(f"ms_per_frame_b1_with_features={1e3 * (best[2] + t_bvh + t_audio) / frames:.3f}")
     print(f"max_abs_err_vs_fp32={err:.3g}")
     print(f"rel_err_vs_fp32={err / ref.std().item():.3g}")
     print(f"fp32_output_std={ref.std().item():.3g}")
 
     n, batch = args.batch_frames, args.batch
     rates = {}
-    for precision in ("int8", "bf16"):
-        run_fused(precision, batch=batch, n=8)
-        t_b, _ = _timed(lambda: run_fused(precision, batch=batch, n=n), 1)
-        rates[precision] = batch * n / t_b
-        print(f"frames_per_s_b{batch}_{precision}={rates[precision]:.0f}")
+    for precision, lt in (("int8", None), ("int8", 1), ("bf16", 1), ("fp32", 1)):
+        run_fused(precision, batch=batch, n=8, loop_threads=lt)
+        t_b, _ = _timed(lambda: run_fused(precision, batch=batch, n=n, loop_threads=lt), 1)
+        tag = precision + ("_loop1thread" if lt else "")
+        rates[tag] = batch * n / t_b
+        print(f"frames_per_s_b{batch}_{tag}={rates[tag]:.0f}")
     print(f"frames_per_s_b64={max(rates.values()):.0f}")
     print(f"loadavg_1min_end={os.getloadavg()[0]:.2f}")
 

@@ -118,7 +118,8 @@ class Generator:
         precision = str(g.precision)
         if precision not in PRECISIONS:
             raise UserError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
-        self.decoder = FusedDecoder(self.model, precision, int(g.chunk_frames))
+        loop = g.get("loop_threads")
+        self.decoder = FusedDecoder(self.model, precision, int(g.chunk_frames), None if loop is None else int(loop))
         self._labels: LabelTable | None = None
 
     # ------------------------------------------------------------------------------------------ inputs
@@ -379,7 +380,11 @@ def generate_from_config(cfg: DictConfig) -> list[Path]:
 
 
 def set_threads(threads: int | None) -> None:
-    """Set torch's intra-op threads (entry points only: it is process-wide)."""
+    """Set torch's intra-op threads and flush denormals (entry points only: both are process-wide).
+
+    Denormal floats (below 1e-38) make some elementwise kernels ~10x slower and change nothing visible.
+    """
+    torch.set_flush_denormal(True)
     if threads is not None:
         if int(threads) < 1:
             raise UserError(f"threads must be at least 1, got {threads}")

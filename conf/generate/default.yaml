@@ -27,6 +27,7 @@ precision: fp32        # weights of the per-frame recurrent matmuls: fp32 | bf16
 precision_digits: 6    # decimals in the output BVH
 device: cpu
 threads: null         # torch intra-op threads for the CLI and stages (null: torch's default)
+loop_threads: 1        # threads inside the per-frame loop (small matmuls; see benchmarks/generate.py); null: all
 label_window: 512      # frames per training window when building the label table
 # The DVC stages: python -m pipeline.generation.stage set=heldout|unseen
 stage:

@@ -80,9 +80,14 @@ class _Linear:
 class FusedDecoder:
     """The folded weights of one ZeroEGGS model and a loop that unrolls them over frames."""
 
-    def __init__(self, model: ZeroEGGS, precision: str = "fp32", chunk: int = 512) -> None:
+    def __init__(self, model: ZeroEGGS, precision: str = "fp32", chunk: int = 512,
+                 loop_threads: int | None = None) -> None:
         self.model = model
         self.precision = precision
+        # At batch 1 the per-frame matrix-vector products are too small to split across threads: the
+        # synchronisation costs more than it saves, badly so on a busy machine. `loop_threads` caps the
+        # threads inside the frame loop only; the chunk-wide matmuls keep torch's setting.
+        self.loop_threads = loop_threads
         self.chunk = int(chunk)
         lay = model.layout
         dec = model.generator.decoder
@@ -113,7 +118,9 @@ class FusedDecoder:
         b_hh_top = getattr(gru, f"bias_hh_l{top}").to(d)
 
         f32, p = torch.float32, precision
-        self.top = _Linear(torch.cat([w_fold, w_hh_top, w_root]), torch.cat([b_fold, b_hh_top, b_root]), p)
+        self.top = _Linear(torch.cat([w_fold, w_hh_top]), torch.cat([b_fold, b_hh_top]), p)
+        # the root velocities are integrated over the whole take: kept in fp32 so that no drift builds up
+        self.root = _Linear(w_root, b_root, "fp32")
         # chunk-wide matmuls (compute bound, a small share of the time) stay fp32 for accuracy
         self.cond = _Linear(w_cond, b_cond, "fp32")
         self.w_pose = w_pose.to(f32)   # used once, for the given first pose
@@ -170,6 +177,9 @@ class FusedDecoder:
             cond = torch.cat([speech, style[:, start:stop].to(f32)], -1)
             pre_cond = self.cond(cond.reshape(-1, cond.shape[-1])).reshape(batch, stop - start, H4)
             pre_cond = pre_cond.transpose(0, 1).contiguous()  # (chunk, B, 4H)
+            threads = torch.get_num_threads()
+            if self.loop_threads is not None:
+                torch.set_num_threads(min(threads, int(self.loop_threads)))
             for i in range(max(start, 1), stop):
                 # The frame before i: its pose enters through the top state (folded), its root through gaze.
                 m = self.top(hs[-1])
@@ -177,7 +187,7 @@ class FusedDecoder:
                 if i == 1:
                     pre = torch.addmm(pre_cond[i - start], pose_in0, self.w_pose.T)
                 else:
-                    vel = m[:, H7:].double().numpy()
+                    vel = self.root(hs[-1]).double().numpy()
                     rpos, yaw = _root_step(rpos, yaw, vel, dt)
                     rpos_seq[i - 1], yaw_seq[i - 1] = rpos, yaw
                     gz = torch.from_numpy(_to_root(target, rpos, yaw) @ w_gaze).float()
@@ -190,6 +200,7 @@ class FusedDecoder:
                     if k < top_k:
                         both = self.stacked[k + 1](hs[k])
                         gi, gh_next[k] = both[:, :H3], both[:, H3:]
+            torch.set_num_threads(threads)
             lo = max(start, 1)
             if stop > lo:
                 flat = tops[lo - start: stop - start].transpose(0, 1).reshape(-1, H)

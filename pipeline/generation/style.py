@@ -118,7 +118,7 @@ def encode_examples(model: ZeroEGGS, anims: Sequence[np.ndarray], batch: int = 1
         lengths = torch.tensor([len(a) for a in group])
         x = torch.zeros(len(group), int(lengths.max()), group[0].shape[1])
         for k, a in enumerate(group):
-            x[k, : len(a)] = torch.from_numpy(np.asarray(a, dtype=np.float32))
+            x[k, : len(a)] = torch.as_tensor(np.array(a, dtype=np.float32))
         mu, logvar = model.encode_style(x, lengths)
         mus.append(mu.numpy())
         logvars.append(logvar.numpy())

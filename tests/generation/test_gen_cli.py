@@ -84,3 +84,22 @@ def test_overrides_route_to_generate_or_to_other_groups() -> None:
     assert cfg.generate.frames is None
     assert default_config(["frames=250 850"]).generate.frames == "250 850"
     assert list(default_config(["style=[a.bvh,b.bvh]"]).generate.style) == ["a.bvh", "b.bvh"]
+
+
+@pytest.mark.slow
+def test_minutes_of_audio_in_bounded_memory(ws, tmp_path) -> None:
+    """Five minutes of speech (18,000 frames) through the CLI in a child process, peak RSS well under 2 GB."""
+    from conftest import write_speech
+
+    wav = write_speech(tmp_path / "long.wav", 300.0, 1)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    code = ("import resource, sys; from pipeline.generate import main\n"
+            "try:\n    main(sys.argv[1:])\nfinally:\n"
+            "    print('maxrss_kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)")
+    proc = subprocess.run([sys.executable, "-c", code, "threads=1", f"checkpoint={ws.checkpoint}", f"audio={wav}",
+                           f"style={ws.happy}", f"out={tmp_path / 'long.bvh'}"], capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rss_kb = int(proc.stderr.rsplit("maxrss_kb", 1)[1].split()[0])
+    assert bvh_mod.read_bvh(tmp_path / "long.bvh").n_frames == 18000
+    assert rss_kb < 2_000_000, rss_kb

@@ -68,3 +68,13 @@ def test_speech_encoding_in_chunks_is_exact(start, stop) -> None:
         whole = m.encode_speech(audio)
     part = encode_speech_range(m, audio, start, stop)
     torch.testing.assert_close(part, whole[:, start:stop], rtol=1e-5, atol=1e-6)
+
+
+def test_loop_threads_change_nothing_but_speed() -> None:
+    m = _model(2)
+    audio, style, pose, rpos, rrot, gaze = _inputs(m, 1, 80, False)
+    before = torch.get_num_threads()
+    a = FusedDecoder(m, chunk=30).run(audio, style, pose, rpos, rrot, gaze)
+    b = FusedDecoder(m, chunk=30, loop_threads=1).run(audio, style, pose, rpos, rrot, gaze)
+    assert torch.get_num_threads() == before
+    torch.testing.assert_close(a["pose"], b["pose"], rtol=1e-5, atol=1e-5)
