@@ -42,4 +42,7 @@ def test_atomic_dir_replaces_only_on_success(tmp_path) -> None:
     with atomic_dir(target) as tmp:
         (tmp / "new.txt").write_text("new")
     assert [p.name for p in target.iterdir()] == ["new.txt"]
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o777 & ~mask
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]
