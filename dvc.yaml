@@ -43,6 +43,100 @@ stages:
     outs:
       - data/processed/features
 
+  train:
+    foreach: [all, no_oration]
+    do:
+      cmd: python -m pipeline.train variant=${item}
+      deps:
+        - pipeline/train.py
+        - pipeline/model
+        - pipeline/data/windows.py
+        - pipeline/motion
+        - data/processed/features
+      params:
+        - seed
+        - model
+        - train
+        - data.unseen_style
+      outs:
+        - models/${item}/checkpoint.pt:
+            persist: true     # so that `train.resume=true` can continue an interrupted run
+        - models/${item}/stats.npz
+      metrics:
+        - models/${item}/metrics.json:
+            cache: false
+      plots:
+        - models/${item}/plots/loss.csv:
+            cache: false
+            x: iteration
+
+  labels:
+    foreach: [all, no_oration]
+    do:
+      cmd: python -m pipeline.generation.labels model=${item}
+      deps:
+        - pipeline/generation/labels.py
+        - pipeline/generation/style.py
+        - models/${item}/checkpoint.pt
+        - data/processed/features
+      params:
+        - generate.label_window
+      outs:
+        - models/${item}/style_labels.npz
+
+  generate:
+    foreach:
+      heldout: {model: all}
+      unseen: {model: no_oration}
+    do:
+      cmd: python -m pipeline.generation.stage set=${key}
+      deps:
+        - pipeline/generate.py
+        - pipeline/generation
+        - pipeline/model
+        - pipeline/motion
+        - pipeline/audio.py
+        - data/processed/manifest.csv
+        - models/${item.model}/checkpoint.pt
+      params:
+        - generate
+        - data.unseen_style
+      outs:
+        - outputs/${key}
+
+  evaluate:
+    cmd: python -m pipeline.evaluate
+    deps:
+      - pipeline/evaluate.py
+      - pipeline/evaluation
+      - pipeline/metrics.py
+      - pipeline/render.py
+      - pipeline/generate.py
+      - pipeline/generation
+      - pipeline/model
+      - pipeline/motion
+      - pipeline/audio.py
+      - data/processed/manifest.csv
+      - data/processed/features
+      - ${data.raw_dir}
+      - models/all/checkpoint.pt
+      - models/all/plots/loss.csv
+      - models/no_oration/checkpoint.pt
+      - models/no_oration/plots/loss.csv
+      - outputs/heldout
+      - outputs/unseen
+    params: [evaluate, generate, features, audio, data.fps, data.unseen_style, data.raw_dir, paths]
+    metrics:
+      - reports/metrics.json:
+          cache: false
+    plots:
+      - reports/figures:
+          cache: false
+    outs:
+      - reports/plots:
+          cache: false
+      - reports/previews
+
   simulate_ratings:
     cmd: python -m analysis.simulate --params params.yaml --out data/ratings/simulated.csv
     deps:
@@ -83,3 +177,9 @@ stages:
     plots:
       - reports/stats/boxplot.png
       - reports/stats/interaction.png
+
+plots:
+  - reports/plots/heldout_style_following_hand_height.csv: {template: scatter, x: example, y: generated}
+  - reports/plots/heldout_style_following_sway.csv: {template: scatter, x: example, y: generated}
+  - reports/plots/style_pca.csv: {template: scatter, x: pc1, y: pc2}
+  - reports/plots/unseen_hand_height_by_style.csv: {template: bar_horizontal, x: hand_height, y: style}
