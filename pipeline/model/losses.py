@@ -97,6 +97,14 @@ class CharacterState:
         step = quat_rotate(gq_parent, self.lvel) + torch.linalg.cross(cvrt_parent, rot_lpos, dim=-1)
         self.cvel = torch.einsum("jk,btkc->btjc", ancestors, torch.where(is_root, self.lvel, step))
 
+    def split(self, n: int) -> tuple["CharacterState", "CharacterState"]:
+        """The first n sequences and the rest, as two states."""
+        first, rest = object.__new__(CharacterState), object.__new__(CharacterState)
+        for key, value in vars(self).items():
+            setattr(first, key, value[:n])
+            setattr(rest, key, value[n:])
+        return first, rest
+
     def facing(self, target: torch.Tensor) -> torch.Tensor:
         """Unit direction to the world target point, in root space (B, T, 3)."""
         d = target[:, None] - self.root_pos
@@ -119,8 +127,11 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
     if ancestors is None:
         ancestors = ancestor_matrix(parents)
     ancestors = ancestors.to(pred["pose"].dtype)
-    o = CharacterState(pred["pose"], pred["root_pos"], pred["root_rot"], layout, parents, ancestors)
-    w = CharacterState(target["pose"], target["root_pos"], target["root_rot"], layout, parents, ancestors)
+    # One pass over prediction and target stacked on the batch axis: half the per-joint FK kernels.
+    b = pred["pose"].shape[0]
+    both = CharacterState(*(torch.cat([pred[k], target[k].to(pred[k].dtype)]) for k in ("pose", "root_pos", "root_rot")),
+                          layout, parents, ancestors)
+    o, w = both.split(b)
     s = slice(1, None)
     return {
         "root_pos": _l1(o.root_pos[:, s], w.root_pos[:, s]),
