@@ -161,7 +161,7 @@ class FusedDecoder:
         yaw = yaw_of(root_rot.double()).numpy().copy()
         target = gaze_target.double().numpy()
         rpos_seq[0], yaw_seq[0] = rpos, yaw
-        w_gaze = self.w_gaze.double().numpy().T.copy()  # (3, 4H)
+        w_gaze = self.w_gaze.numpy().T.copy()  # (3, 4H) float32
 
         gaze0 = torch.from_numpy(_to_root(target, rpos, yaw)).float()
         pose_in0 = (torch.cat([first_pose, gaze0], -1) - self.in_mean) / self.in_std
@@ -170,7 +170,7 @@ class FusedDecoder:
         gh_next = [self.hh[k](hs[k]) for k in range(self.layers - 1)]  # recurrent gates of the lower layers
         dt = model.dt
         tops = torch.empty(self.chunk, batch, H)  # frame-major, so each frame's state is contiguous
-        H3, H4, H7 = 3 * H, 4 * H, 7 * H
+        H3, H4 = 3 * H, 4 * H
         for start in range(0, frames, self.chunk):
             stop = min(frames, start + self.chunk)
             speech = encode_speech_range(model, audio, start, stop)
@@ -182,24 +182,23 @@ class FusedDecoder:
                 torch.set_num_threads(min(threads, int(self.loop_threads)))
             for i in range(max(start, 1), stop):
                 # The frame before i: its pose enters through the top state (folded), its root through gaze.
-                m = self.top(hs[-1])
-                gh_top = m[:, H4:H7]
+                m_fold, gh_top = self.top(hs[-1]).split((H4, H3), dim=1)
                 if i == 1:
                     pre = torch.addmm(pre_cond[i - start], pose_in0, self.w_pose.T)
                 else:
-                    vel = self.root(hs[-1]).double().numpy()
+                    vel = self.root(hs[-1]).numpy()  # numpy views and float32 products: no torch conversion ops
                     rpos, yaw = _root_step(rpos, yaw, vel, dt)
                     rpos_seq[i - 1], yaw_seq[i - 1] = rpos, yaw
-                    gz = torch.from_numpy(_to_root(target, rpos, yaw) @ w_gaze).float()
-                    pre = m[:, :H4] + pre_cond[i - start] + gz
-                gi = self.lin_a(F.elu(pre[:, :H])).add_(pre[:, H:])
+                    gz = torch.from_numpy(_to_root(target, rpos, yaw).astype(np.float32) @ w_gaze)
+                    pre = m_fold + pre_cond[i - start] + gz
+                pre_a, pre_gi = pre.split((H, H3), dim=1)
+                gi = self.lin_a(F.elu(pre_a)).add_(pre_gi)
                 top_k = self.layers - 1
                 for k in range(self.layers):
                     gh = gh_top if k == top_k else gh_next[k]
                     hs[k] = _gru_cell(gi, gh, hs[k], H, tops[i - start] if k == top_k else None)
                     if k < top_k:
-                        both = self.stacked[k + 1](hs[k])
-                        gi, gh_next[k] = both[:, :H3], both[:, H3:]
+                        gi, gh_next[k] = self.stacked[k + 1](hs[k]).split(H3, dim=1)
             torch.set_num_threads(threads)
             lo = max(start, 1)
             if stop > lo:
@@ -214,13 +213,13 @@ class FusedDecoder:
 
 
 def _gru_cell(gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor, H: int, out: torch.Tensor | None) -> torch.Tensor:
-    """GRU update from input and recurrent gate pre-activations (PyTorch's r, z, n order), in 5 ops."""
-    rz = torch.sigmoid(gi[:, : 2 * H] + gh[:, : 2 * H])
-    n = torch.tanh(torch.addcmul(gi[:, 2 * H:], rz[:, :H], gh[:, 2 * H:]))
+    """GRU update from input and recurrent gate pre-activations (PyTorch's r, z, n order), in few ops."""
+    i_rz, i_n = gi.split((2 * H, H), dim=1)
+    h_rz, h_n = gh.split((2 * H, H), dim=1)
+    r, z = torch.sigmoid(i_rz + h_rz).chunk(2, dim=1)
+    n = torch.tanh(torch.addcmul(i_n, r, h_n))
     # h' = (1 - z) n + z h = lerp(n, h, z)
-    if out is None:
-        return torch.lerp(n, h, rz[:, H:])
-    return torch.lerp(n, h, rz[:, H:], out=out)
+    return torch.lerp(n, h, z) if out is None else torch.lerp(n, h, z, out=out)
 
 
 def _rotate_yaw(cos: np.ndarray, sin: np.ndarray, v: np.ndarray) -> np.ndarray:
