@@ -12,7 +12,6 @@ import pytest
 from pipeline.errors import UserError
 from pipeline.generation.style import encode_examples, load_labels
 from pipeline.motion import bvh as bvh_mod
-from pipeline.motion.features import decode
 
 from conftest import NAMES
 
