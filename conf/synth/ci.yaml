@@ -16,8 +16,8 @@ speech:
   syllables_per_word: [1, 3]
   words_per_phrase: [3, 8]
   word_gap_s: [0.02, 0.08]
-  pause_s: [0.45, 1.1]
-  stress_prob: 0.6                 # chance that a word carries a stressed syllable
+  pause_s: [0.3, 0.8]
+  stress_prob: 0.8                 # chance that a word carries a stressed syllable
   consonant_prob: 0.8
   consonant_s: [0.035, 0.065]
   consonant_band_hz: [2500, 7000]
@@ -41,22 +41,23 @@ speech:
 
 # Motion (pipeline/data/synthetic.py), the same for every style.
 motion:
-  stroke_lag_s: 0.06        # stressed syllable onset -> middle of the stroke's hold at its apex (a speed minimum)
-  stroke_apex_frac: 0.35    # fraction of stroke_dur spent moving out to the apex (the rest is the return)
-  stroke_hold_s: 0.12       # the hand holds at the apex this long (post-stroke hold)
-  stroke_min_gap: 0.7       # a hand skips a stroke that would start sooner than this x stroke_dur after its last
-  activity_smooth_s: 0.18   # smoothing of the speech/pause envelope that drives hold posture
+  stroke_lag_s: 0.05        # stressed syllable onset -> stroke hit (a hand-speed minimum); about a consonant
+  stroke_min_gap: 1.0       # a stressed syllable sooner than this x stroke_dur after the last hit gets no stroke
+  loop_max_gap_s: 1.5       # hits of one phrase at most this far apart are joined by a loop (else: rest between)
+  prep_scale: 1.3           # preparation from rest and return to rest take this x stroke_dur
+  loop_full_scale: 2.0      # a loop shorter than this x stroke_dur is made proportionally smaller
+  loop_width: 1.0           # width of the loop across the stroke direction, relative to its length
+  hit_pause_s: 0.15         # background motion (sway, idle) slows to a stop within this of every hit
+  other_hand: 0.3           # a one-handed stroke moves the other hand this much
   knee_reach: 0.98          # standing hip-to-ankle distance / leg length (knees never lock straight)
   ankle_forward: -1.0
   toe_out: 8.0
   sway_fore_aft: 0.8        # fore-aft sway amplitude relative to the lateral one
   spine_follow: 0.6         # fraction of the hips' sway roll the spine takes back (keeps the head over the feet)
-  chest_stroke: 2.5         # chest pitch per stroke, per 10 cm of stroke amplitude
-  bob_stroke: 1.0           # hips dip per stroke, relative to `bob`
-  phrase_jitter_cm: 2.5     # the hold position moves a little from phrase to phrase
-  pause_narrow_cm: 4.0      # hands come closer together during pauses
+  chest_stroke: 2.5         # chest pitch at a hit (and roll along the loop), per 10 cm of stroke amplitude
+  bob_stroke: 1.0           # hips dip at a hit (and sway fore-aft along the loop), relative to `bob`
+  pause_narrow_cm: 4.0      # hands come closer together at rest
   wrist_stroke: 12.0        # wrist flexion at a stroke apex
-  shrug_stroke: 1.5         # clavicle lift at a stroke apex
   idle_hand_cm: 1.2         # idle motion at idle_amp 1
   idle_spine_deg: 0.8
   idle_head_deg: 2.0
@@ -101,7 +102,7 @@ styles:
     pause_drop: 8.0
     stroke_amp: 9.0
     stroke_dur: 0.34
-    stroke_prob: 0.75
+    stroke_prob: 0.9
     stroke_dir: [0.1, -0.8, 0.6]
     two_hand: 0.4
     lean: 2.0

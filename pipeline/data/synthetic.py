@@ -7,9 +7,10 @@
 hand height, spread and sway of every take, so that evaluation can check that generated motion follows them).
 
 The motion is built from a few signals, all vectorised over frames:
-- beat strokes: a fast move of one or both hands to an apex and a slower return, the apex a fixed lag
-  after a stressed syllable's onset (the hit is a hand-speed minimum, which is what beat metrics detect);
-- a speech/pause envelope: hands at the style's hold position while speaking, lower and closer in pauses;
+- beat strokes: hits a fixed lag after stressed syllables' onsets; within a phrase the hands travel a loop
+  from hit to hit (up, then down into the next hit) so that the speed falls to zero only at the hits (a
+  speed minimum is what beat metrics detect); a run of strokes is prepared from rest and returns to it;
+- hands at the style's hold position while gesturing, lower and closer at rest (in pauses);
 - body sway (hips, short period so a 4 s example shows a whole cycle), bounce, and idle noise;
 - posture: spine lean, head pitch and tilt, shoulder shrug, finger curl.
 Hands are placed by analytic two-bone IK at targets given in cm in the chest's ground frame, so the hold
@@ -137,71 +138,140 @@ def smooth_noise(rng: np.random.Generator, n: int, freq: float, fps: float, size
     return out[pad:pad + n]
 
 
-def stroke_kernel(t: np.ndarray, rise: float, hold: float, fall: float) -> np.ndarray:
-    """Stroke profile over time t (s) from its start: a smooth rise to 1 (`rise` s), a hold, a smooth return."""
-    up = np.sin(0.5 * np.pi * np.clip(t / rise, 0.0, 1.0)) ** 2
-    down = np.cos(0.5 * np.pi * np.clip((t - rise - hold) / fall, 0.0, 1.0)) ** 2
-    return np.where((t <= 0.0) | (t >= rise + hold + fall), 0.0, np.where(t < rise, up, down))
-
-
-def stroke_timing(params: Mapping[str, Any], motion: Mapping[str, Any]) -> tuple[float, float, float]:
-    """(rise, hold, fall) durations of a stroke in seconds: stroke_dur split at stroke_apex_frac, plus the hold."""
-    dur = float(params["stroke_dur"])
-    return motion["stroke_apex_frac"] * dur, float(motion["stroke_hold_s"]), (1.0 - motion["stroke_apex_frac"]) * dur
+def smoothstep(u: np.ndarray) -> np.ndarray:
+    """3u^2 - 2u^3 on [0, 1] (zero slope at both ends), clipped outside."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
 
 
 def plan_strokes(
     events: SpeechEvents, params: Mapping[str, Any], motion: Mapping[str, Any], rng: np.random.Generator
 ) -> np.ndarray:
-    """Strokes (N, 4): apex time (s, the middle of the hold), right hand (0/1), left hand (0/1), amplitude."""
-    rise, hold, fall = stroke_timing(params, motion)
+    """Strokes (N, 4): hit time (s), right-hand weight, left-hand weight, relative amplitude.
+
+    A stressed syllable gets a stroke with probability stroke_prob, unless it comes sooner than
+    stroke_min_gap x stroke_dur after the previous hit. One-handed strokes still move the other hand a little.
+    """
     lag = float(motion["stroke_lag_s"])
-    gap = float(motion["stroke_min_gap"]) * (rise + hold + fall)
-    last = np.array([-np.inf, -np.inf])
-    rows = []
+    gap = float(motion["stroke_min_gap"]) * float(params["stroke_dur"])
+    rows: list[tuple[float, float, float, float]] = []
     for onset in events.onset[events.stress]:
         if rng.random() >= params["stroke_prob"]:
             continue
-        apex = onset + lag
-        if rng.random() < params["two_hand"]:
-            hands = np.array([1.0, 1.0])
-        else:
-            hands = np.array([1.0, 0.0]) if rng.random() < 0.5 else np.array([0.0, 1.0])
-        start = apex - rise - 0.5 * hold
-        busy = (hands > 0) & (start - last < gap)
-        hands[busy] = 0.0
-        if not hands.any():
+        hit = onset + lag
+        if rows and hit - rows[-1][0] < gap:
             continue
-        last[hands > 0] = start
-        rows.append((apex, hands[0], hands[1], float(rng.uniform(0.8, 1.2))))
+        if rng.random() < params["two_hand"]:
+            hands = (1.0, 1.0)
+        else:
+            other = float(motion["other_hand"])
+            hands = (1.0, other) if rng.random() < 0.5 else (other, 1.0)
+        rows.append((hit, hands[0], hands[1], float(rng.uniform(0.8, 1.2))))
     return np.asarray(rows, dtype=np.float64).reshape(-1, 4)
 
 
-def stroke_signals(strokes: np.ndarray, t: np.ndarray, timing: tuple[float, float, float]) -> np.ndarray:
-    """Per-hand stroke activation (F, 2) (right, left), softly limited so that overlaps stay near 1."""
+@dataclass
+class BeatTrack:
+    """Stroke state per frame: loop angle psi (0 at a hit), radius r (0 at rest), per-hand weight (F, 2)."""
+
+    psi: np.ndarray
+    r: np.ndarray
+    weight: np.ndarray
+
+    def activation(self, hand: int | None = None) -> np.ndarray:
+        """1 at a hit, 0 at the top of a loop or at rest; `hand` None: the larger of both hands."""
+        w = self.weight.max(axis=1) if hand is None else self.weight[:, hand]
+        return self.r * 0.5 * (1.0 + np.cos(self.psi)) * w
+
+    def quadrature(self, hand: int | None = None) -> np.ndarray:
+        """The loop's sideways component (sin psi), which keeps a loop moving between hits."""
+        w = self.weight.max(axis=1) if hand is None else self.weight[:, hand]
+        return self.r * np.sin(self.psi) * w
+
+
+def _rest_time(lo: float, hi: float, onsets: np.ndarray, phrase_starts: np.ndarray, margin: float) -> float:
+    """Moment between two unlinked hits at which the hands are at rest: the next phrase's first syllable if
+    a phrase starts in between, else the syllable closest to the middle (so that this speed minimum, too,
+    falls on a syllable onset); the middle if no syllable fits."""
+    starts = phrase_starts[(phrase_starts > lo + margin) & (phrase_starts < hi - margin)]
+    if starts.size:
+        return float(starts[-1])
+    inside = onsets[(onsets > lo + margin) & (onsets < hi - margin)]
+    if inside.size:
+        return float(inside[np.abs(inside - 0.5 * (lo + hi)).argmin()])
+    return 0.5 * (lo + hi)
+
+
+def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params: Mapping[str, Any],
+               motion: Mapping[str, Any]) -> BeatTrack:
+    """Beat strokes as loops: between two hits of one phrase the hand travels a loop (up, then down into the
+    next hit), so its speed falls to zero only at the hits. Between hits too far apart (or in different
+    phrases) the hands return to rest and prepare the next stroke from there, the turn-around again on a
+    syllable onset; the first stroke is prepared from a syllable onset, the last returns to rest."""
+    F = t.size
+    psi, r, weight = np.zeros(F), np.zeros(F), np.zeros((F, 2))
     if strokes.size == 0:
-        return np.zeros((t.size, 2))
-    rise, hold, fall = timing
-    start = strokes[:, 0] - rise - 0.5 * hold
-    k = stroke_kernel(t[:, None] - start[None, :], rise, hold, fall) * strokes[None, :, 3]
-    s = k @ strokes[:, 1:3]
-    return s / (1.0 + (s / 1.6) ** 4) ** 0.25
+        return BeatTrack(psi, r, weight)
+    lag = float(motion["stroke_lag_s"])
+    hits = strokes[:, 0]
+    w = strokes[:, 1:3] * strokes[:, 3:4]
+    phrase = np.searchsorted(events.phrases[:, 0], hits - lag, side="right")
+    onsets = events.onset + lag
+    phrase_starts = events.phrases[:, 0] + lag
+    prep_s = float(motion["prep_scale"]) * float(params["stroke_dur"])
+    margin = 0.5 * float(params["stroke_dur"])
+    max_gap = float(motion["loop_max_gap_s"])
+    n = hits.size
+    linked = np.zeros(n, dtype=bool)  # linked[i]: a loop joins hit i to hit i + 1
+    linked[:-1] = (np.diff(hits) <= max_gap) & (phrase[1:] == phrase[:-1])
+    # Hits in quick succession get smaller loops, so that the hands' speed stays humanly possible.
+    gaps = np.where(linked[:-1], np.diff(hits), np.inf)
+    near = np.minimum(np.concatenate([[np.inf], gaps]), np.concatenate([gaps, [np.inf]]))
+    w = w * np.clip(near / (float(motion["loop_full_scale"]) * float(params["stroke_dur"])), 0.4, 1.0)[:, None]
+    rest = np.empty(n + 1)  # rest[i]: the hands are at rest here, before hit i (unlinked pairs only)
+    rest[0] = _rest_time(hits[0] - 2.0 * prep_s - margin, hits[0], onsets, phrase_starts, margin)
+    rest[0] = min(max(rest[0], hits[0] - 2.0 * prep_s), hits[0] - margin)
+    rest[n] = hits[-1] + prep_s
+    for i in range(n - 1):
+        rest[i + 1] = np.nan if linked[i] else _rest_time(hits[i], hits[i + 1], onsets, phrase_starts, margin)
+    for i in range(n):
+        if linked[i]:
+            seg = (t >= hits[i]) & (t < hits[i + 1])
+            u = smoothstep((t[seg] - hits[i]) / (hits[i + 1] - hits[i]))
+            psi[seg] = 2.0 * np.pi * u
+            r[seg] = 1.0
+            weight[seg] = w[i] + (w[i + 1] - w[i]) * u[:, None]
+        else:  # return to rest
+            seg = (t >= hits[i]) & (t < rest[i + 1])
+            r[seg] = 1.0 - smoothstep((t[seg] - hits[i]) / (rest[i + 1] - hits[i]))
+            weight[seg] = w[i]
+        if i == 0 or not linked[i - 1]:  # preparation from rest: up, then down into the hit
+            seg = (t >= rest[i]) & (t < hits[i])
+            u = smoothstep((t[seg] - rest[i]) / (hits[i] - rest[i]))
+            r[seg] = u
+            psi[seg] = np.pi * (1.0 + u)
+            weight[seg] = w[i]
+    return BeatTrack(psi, r, weight)
 
 
-def activity_envelope(events: SpeechEvents, t: np.ndarray, smooth_s: float, fps: float) -> np.ndarray:
-    """1 while a phrase is spoken, 0 in pauses, smoothed (F,)."""
-    inside = np.zeros(t.size)
-    for start, end in events.phrases:
-        inside[(t >= start) & (t < end)] = 1.0
-    return np.clip(gaussian_filter1d(inside, smooth_s * fps, mode="nearest"), 0.0, 1.0)
+def beat_clock(hits: np.ndarray, t: np.ndarray, pause: float) -> np.ndarray:
+    """Warped time (F,) that runs at rate 1 except around each hit, where it slows to a stop (raised cosine
+    dip of half-width `pause` s); background motion driven by it stands still at the hits."""
+    if hits.size == 0 or pause <= 0.0:
+        return t.copy()
+    x = (t[:, None] - hits[None, :]) / pause
+    dip = np.where(np.abs(x) < 1.0, 0.5 * (1.0 + np.cos(np.pi * x)), 0.0).max(axis=1)
+    rate = 1.0 - dip
+    dt = t[1] - t[0] if t.size > 1 else 1.0
+    return np.concatenate([[t[0]], t[0] + np.cumsum(0.5 * (rate[1:] + rate[:-1])) * dt])
 
 
-def phrase_offsets(events: SpeechEvents, t: np.ndarray, rng: np.random.Generator, cm: float, fps: float) -> np.ndarray:
-    """A small hold-position change per phrase (F, 2, 3) (per hand), smoothed across phrase boundaries."""
-    n = len(events.phrases)
-    draws = rng.normal(0.0, cm, (n + 1, 2, 3))
-    idx = np.searchsorted(events.phrases[:, 0], t, side="right") if n else np.zeros(t.size, dtype=int)
-    return gaussian_filter1d(draws[idx], 0.3 * fps, axis=0, mode="nearest")
+def loop_axes(stroke_dir: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Unit stroke direction (into a hit) and the loop's second axis (forward or up, orthogonal to it)."""
+    d = _unit(np.asarray(stroke_dir, dtype=np.float64))
+    ref = _FORWARD if abs(d @ _FORWARD) < 0.8 else _UP
+    perp = _unit(ref - (ref @ d) * d)
+    return d, perp
 
 
 # -------------------------------------------------------------------------------------------------- a take
@@ -244,28 +314,39 @@ def generate_motion(
     ifreq = float(params["idle_freq"])
 
     strokes = plan_strokes(events, params, motion, rng)
-    s_hand = stroke_signals(strokes, t, stroke_timing(params, motion))  # (F, 2): right, left
-    s_any = np.clip(s_hand.max(axis=1), 0.0, 1.0)
-    act = activity_envelope(events, t, float(motion["activity_smooth_s"]), fps)
+    beats = beat_track(strokes, events, t, params, motion)
+    s_any = beats.activation()
+    q_any = beats.quadrature()
+    # Background motion (sway, bounce, idle) runs on a clock that stops briefly at every hit, so that the whole
+    # body punctuates the beat and a hit is a speed minimum of the body, not only of the hands.
+    tw = beat_clock(strokes[:, 0], t, float(motion["hit_pause_s"]))
+
+    def noise(freq: float, size: int = 1) -> np.ndarray:
+        raw = smooth_noise(rng, F, freq, fps, size)
+        pos = np.clip(tw * fps, 0.0, F - 1.0)
+        lo = np.floor(pos).astype(int)
+        hi = np.minimum(lo + 1, F - 1)
+        frac = (pos - lo)[:, None]
+        return raw[lo] * (1.0 - frac) + raw[hi] * frac
 
     # Hips: sway (lateral and fore-aft ellipse), yaw with the sway, bounce at twice the rate, dips on strokes.
     hips_h = standing_hips_height(skel, float(motion["knee_reach"]))
     w = 2.0 * np.pi / float(params["sway_period"])
     phase = rng.uniform(0.0, 2.0 * np.pi, 3)
-    sway = np.sin(w * t + phase[0])
+    sway = np.sin(w * tw + phase[0])
     amp = float(params["sway_amp"])
     bob = float(params["bob"])
     hips_pos = np.stack(
         [
-            amp * sway + 0.3 * idle * smooth_noise(rng, F, 0.3 * ifreq, fps)[:, 0],
+            amp * sway + 0.3 * idle * noise(0.3 * ifreq)[:, 0],
             # Bounce only dips below the standing height, so that the knees never have to straighten.
-            hips_h - bob * (0.5 + 0.5 * np.sin(2.0 * w * t + phase[1])) - bob * motion["bob_stroke"] * s_any,
+            hips_h - bob * (0.5 + 0.5 * np.sin(2.0 * w * tw + phase[1])) - bob * motion["bob_stroke"] * s_any,
             # A quarter period behind the lateral sway: the hips circle, at a nearly constant speed.
-            motion["sway_fore_aft"] * amp * np.cos(w * t + phase[0]),
+            motion["sway_fore_aft"] * amp * np.cos(w * tw + phase[0]) + 0.5 * bob * motion["bob_stroke"] * q_any,
         ],
         axis=1,
     )
-    hips_yaw = float(params["sway_yaw"]) * deg * np.cos(w * t + phase[0]) + idle * deg * smooth_noise(rng, F, 0.3 * ifreq, fps)[:, 0]
+    hips_yaw = float(params["sway_yaw"]) * deg * np.cos(w * tw + phase[0]) + idle * deg * noise(0.3 * ifreq)[:, 0]
     hips_roll = 0.6 * amp * deg * sway
     local = np.tile(np.eye(3), (F, J, 1, 1))
     local[:, 0] = _ry(hips_yaw) @ _rz(hips_roll)
@@ -273,23 +354,27 @@ def generate_motion(
     # Spine: lean, counter-roll, chest pitch on strokes, idle.
     lean = float(params["lean"]) * deg
     chest_beat = motion["chest_stroke"] * float(params["stroke_amp"]) / 10.0 * deg * s_any
+    # The chest (and head) follow the loop sideways too, so that they never stop between hits either.
+    chest_side = 0.5 * motion["chest_stroke"] * float(params["stroke_amp"]) / 10.0 * deg * q_any
     spine = ["Spine", "Spine1", "Spine2", "Spine3"]
     lean_w = [0.15, 0.25, 0.3, 0.3]
-    sn = smooth_noise(rng, F, ifreq, fps, 3 * len(spine)).reshape(F, len(spine), 3)
+    sn = noise(ifreq, 3 * len(spine)).reshape(F, len(spine), 3)
     for k, name in enumerate(spine):
         pitch = lean * lean_w[k] + chest_beat * (k >= 2) + idle * motion["idle_spine_deg"] * deg * sn[:, k, 0]
-        roll = -motion["spine_follow"] * hips_roll / len(spine) + idle * motion["idle_spine_deg"] * deg * sn[:, k, 1]
+        roll = (-motion["spine_follow"] * hips_roll / len(spine) + chest_side * (k >= 2)
+                + idle * motion["idle_spine_deg"] * deg * sn[:, k, 1])
         yaw = -0.4 * hips_yaw / len(spine) + idle * motion["idle_spine_deg"] * deg * sn[:, k, 2]
         local[:, ix[name]] = _ry(yaw) @ _rx(pitch) @ _rz(roll)
 
     # Neck and head: pitch, tilt, looking around, nods and shakes on strokes.
-    hn = smooth_noise(rng, F, ifreq, fps, 3)
-    look = float(params["head_look"]) * deg * smooth_noise(rng, F, motion["look_freq"], fps)[:, 0]
-    shake = float(params["shake"]) * deg * s_any * np.sin(2.0 * np.pi * 3.0 * t)
+    hn = noise(ifreq, 3)
+    look = float(params["head_look"]) * deg * noise(motion["look_freq"])[:, 0]
+    shake = float(params["shake"]) * deg * s_any * np.sin(2.0 * np.pi * 3.0 * tw)
     head_pitch = (float(params["head_pitch"]) * deg + float(params["nod"]) * deg * s_any
                   + idle * motion["idle_head_deg"] * deg * hn[:, 0])
     head_yaw = look + shake + idle * motion["idle_head_deg"] * deg * hn[:, 1]
-    head_roll = float(params["head_roll"]) * deg + 0.5 * idle * motion["idle_head_deg"] * deg * hn[:, 2]
+    head_roll = (float(params["head_roll"]) * deg + 0.5 * float(params["nod"]) * deg * q_any
+                 + 0.5 * idle * motion["idle_head_deg"] * deg * hn[:, 2])
     for name, share in (("Neck", 0.3), ("Neck1", 0.2), ("Head", 0.5)):
         local[:, ix[name]] = _ry(share * head_yaw) @ _rx(share * head_pitch) @ _rz(share * head_roll)
 
@@ -297,15 +382,15 @@ def generate_motion(
     sides = (("Right", -1.0, 0), ("Left", 1.0, 1))
     fingers = ("Thumb", "Index", "Middle", "Ring", "Pinky")
     for side, sx, h in sides:
-        lift = (float(params["shrug"]) + motion["shrug_stroke"] * s_hand[:, h]) * deg
+        lift = float(params["shrug"]) * deg + np.zeros(F)
         local[:, ix[f"{side}Shoulder"]] = _rz(sx * lift)
-        wrist = (motion["wrist_stroke"] * s_hand[:, h] + 6.0 * idle * smooth_noise(rng, F, ifreq, fps)[:, 0]) * deg
+        wrist = (motion["wrist_stroke"] * beats.activation(h) + 6.0 * idle * noise(ifreq)[:, 0]) * deg
         local[:, ix[f"{side}Hand"]] = _rot_axis(_curl_axis(off[ix[f"{side}HandMiddle1"]]), wrist)
-        fn = smooth_noise(rng, F, 1.5 * ifreq, fps, len(fingers))
+        fn = noise(1.5 * ifreq, len(fingers))
         for k, finger in enumerate(fingers):
             extra = 0.0 if finger == "Thumb" else motion["finger_spread"][k - 1]
             curl = (float(params["finger_curl"]) * (0.5 if finger == "Thumb" else 1.0) + extra
-                    - float(params["finger_open"]) * s_hand[:, h]
+                    - float(params["finger_open"]) * beats.activation(h)
                     + idle * motion["idle_finger_deg"] * fn[:, k]) * deg
             for seg, weight in enumerate(motion["finger_joint_weights"], start=1):
                 j = ix[f"{side}Hand{finger}{seg}"]
@@ -313,17 +398,18 @@ def generate_motion(
 
     # Hand targets in the chest's ground frame (x: the side, y: height above the ground, z: forward).
     hold = np.zeros((F, 2, 3))
-    drop = float(params["pause_drop"]) * (1.0 - act)
-    narrow = motion["pause_narrow_cm"] * (1.0 - act)
-    sdir = _unit(np.asarray(params["stroke_dir"], dtype=np.float64))
-    jitter = phrase_offsets(events, t, rng, motion["phrase_jitter_cm"], fps)
-    hn2 = smooth_noise(rng, F, ifreq, fps, 6).reshape(F, 2, 3)
+    # At rest (between runs of strokes, in pauses) the hands sink and come closer, in step with the
+    # return and the preparation of the strokes, so that the posture never moves at a hit.
+    drop = float(params["pause_drop"]) * (1.0 - beats.r)
+    narrow = motion["pause_narrow_cm"] * (1.0 - beats.r)
+    sdir, sperp = loop_axes(params["stroke_dir"])
+    loop_r = 0.5 * float(params["stroke_amp"]) * beats.r[:, None] * beats.weight  # (F, 2) loop radius per hand
+    hn2 = noise(ifreq, 6).reshape(F, 2, 3)
     for side, sx, h in sides:
         hold[:, h, 0] = sx * (0.5 * float(params["hand_spread"]) - 0.5 * narrow)
         hold[:, h, 1] = float(params["hand_height"]) - drop
         hold[:, h, 2] = float(params["hand_forward"])
-        hold[:, h] += float(params["stroke_amp"]) * s_hand[:, h, None] * (sdir * [sx, 1.0, 1.0])
-        hold[:, h] += jitter[:, h] + idle * motion["idle_hand_cm"] * hn2[:, h]
+        hold[:, h] += idle * motion["idle_hand_cm"] * hn2[:, h]
 
     # Forward kinematics in parent order, solving the arms and legs by IK on the way.
     ankle_h = -off[ix["RightToeBase"], 1] + toe_radius()
@@ -352,6 +438,14 @@ def generate_motion(
             target = chest * [1.0, 0.0, 1.0] + _apply(ry, rel)
             target[:, 1] = hold[:, h, 1] + (chest[:, 1] - chest_y_mean)
             pole = Pw[:, j] + _apply(ry, np.array([sx * (15.0 + 40.0 * float(params["elbow_out"])), -50.0, -25.0]))
+            # The stroke loop lies across the shoulder-to-hand line (stroke_dir's first axis points away from
+            # the body): the arm swings as a whole and the elbow angle stays put, so the elbow, like the hand,
+            # slows down only at the hits.
+            arm = _unit(target - Pw[:, j])
+            d, e = _loop_plane(arm, _apply(ry, np.array([sx, 0.0, 0.0])), _apply(ry, sdir * [sx, 1.0, 1.0]),
+                               _apply(ry, sperp * [sx, 1.0, 1.0]))
+            target = target + loop_r[:, h, None] * (
+                np.cos(beats.psi)[:, None] * d + motion["loop_width"] * np.sin(beats.psi)[:, None] * e)
             self_ik(local, Rw, Pw, j, ix[f"{side}ForeArm"], ix[f"{side}Hand"], target, pole, (0.88, 0.96),
                     np.array([0.0, 0.0, 1.0]), off, parents)
         elif name.endswith("UpLeg") and not name.endswith("UpLegEnd"):
@@ -381,6 +475,20 @@ def generate_motion(
         "head_height": float(Pw[:, ix["Head"], 1].mean()),
     }
     return Take(quats=quats, positions=positions, strokes=strokes, measured=measured)
+
+
+def _loop_plane(arm: np.ndarray, side: np.ndarray, into: np.ndarray, across: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axes (F, 3) of a stroke loop across the arm: the first as close to the stroke direction `into` as the
+    plane allows (or to `across` where `into` runs along the arm), at a fixed angle to a frame built on the
+    body's side axis, so that the axes turn smoothly with the arm and never flip."""
+    a1 = _unit(side - np.sum(side * arm, axis=-1, keepdims=True) * arm)
+    a2 = _unit(np.cross(arm, a1))
+    coef = np.array([np.mean(np.sum(into * a1, -1)), np.mean(np.sum(into * a2, -1))])
+    if np.hypot(*coef) < 0.3:
+        coef = np.array([np.mean(np.sum(across * a1, -1)), np.mean(np.sum(across * a2, -1))])
+    coef = coef / max(np.hypot(*coef), 1e-9)
+    d = coef[0] * a1 + coef[1] * a2
+    return d, np.cross(arm, d)
 
 
 def self_ik(
@@ -518,8 +626,8 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
             "seconds": n_frames / fps,
             "params": params,
             "measured": take.measured,
-            "strokes": {"apex_s": take.strokes[:, 0], "right": take.strokes[:, 1].astype(int),
-                        "left": take.strokes[:, 2].astype(int), "amplitude": take.strokes[:, 3]},
+            "strokes": {"hit_s": take.strokes[:, 0], "right": take.strokes[:, 1], "left": take.strokes[:, 2],
+                        "amplitude": take.strokes[:, 3]},
             "stressed_onsets_s": events.onset[events.stress],
             "speech": events.to_dict(),
         }
@@ -531,7 +639,6 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
         "sample_rate": sr,
         "units": {"length": "cm", "angle": "deg", "time": "s", "frequency": "Hz"},
         "stroke_lag_s": motion["stroke_lag_s"],
-        "stroke_apex_frac": motion["stroke_apex_frac"],
         "motion": dict(motion),
         "measured_definitions": {
             "hand_height": "mean world height of both wrists (RightHand, LeftHand)",

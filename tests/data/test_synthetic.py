@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 import soundfile as sf
 from omegaconf import OmegaConf
+from scipy.ndimage import gaussian_filter1d
 
 from pipeline.config import compose
 from pipeline.data import synthetic as syn
@@ -128,8 +129,8 @@ def test_motion_is_smooth_feet_planted_and_fingers_move(corpus):
         bvh, gp = _world(path)
         step = np.linalg.norm(np.diff(gp, axis=0), axis=-1)         # cm per frame
         accel = np.linalg.norm(np.diff(gp, 2, axis=0), axis=-1)      # cm per frame^2
-        assert step.max() < 8.0, (path.name, step.max())             # < 4.8 m/s even at a fingertip
-        assert accel.max() < 4.0, (path.name, accel.max())
+        assert step.max() < 6.0, (path.name, step.max())             # < 3.6 m/s even at a fingertip
+        assert accel.max() < 3.0, (path.name, accel.max())
         feet = [bvh.names.index(n) for n in ("RightFoot", "LeftFoot", "RightToeBase", "LeftToeBase")]
         assert np.abs(gp[:, feet] - gp[:1, feet]).max() < 1e-3       # planted
         assert gp[:, feet, 1].min() > 1.0
@@ -198,17 +199,18 @@ def test_style_parameters_show_in_the_motion(tmp_path):
     assert np.corrcoef(r[:, 4], r[:, 5])[0, 1] > 0.9
 
 
-def _xcorr_peak(envelope: np.ndarray, speed: np.ndarray, max_lag: int) -> int:
-    """Lag (frames, either sign) at which speed best follows the envelope."""
-    e = (envelope - envelope.mean()) / envelope.std()
-    s = (speed - speed.mean()) / speed.std()
+def _xcorr_peak(a: np.ndarray, b: np.ndarray, max_lag: int) -> int:
+    """Lag (frames, either sign) at which b best follows a (normalised cross-correlation)."""
+    a = (a - a.mean()) / a.std()
+    b = (b - b.mean()) / b.std()
     lags = np.arange(-max_lag, max_lag + 1)
-    scores = [np.mean(e[max(0, -k): e.size - max(0, k)] * s[max(0, k): s.size - max(0, -k)]) for k in lags]
+    scores = [np.mean(a[max(0, -k): a.size - max(0, k)] * b[max(0, k): b.size - max(0, -k)]) for k in lags]
     return int(lags[np.argmax(scores)])
 
 
 def test_strokes_follow_stressed_syllables_by_the_configured_lag(synth_cfg):
-    """Cross-correlation of the audio energy envelope and the hand speed peaks where the lag puts it."""
+    """Hits sit a fixed lag after stressed syllables, where the hands stop: the cross-correlation of the
+    audio's onset envelope (rises of log energy) with the dips of the hand speed peaks at that lag."""
     skel = zeggs_skeleton(standing_hips_height(zeggs_skeleton(), synth_cfg["motion"]["knee_reach"]))
     params = syn.style_table(synth_cfg, ["Neutral"])["Neutral"]
     params.update(stroke_prob=1.0, sway_amp=0.0, sway_yaw=0.0, idle_amp=0.3)
@@ -216,23 +218,29 @@ def test_strokes_follow_stressed_syllables_by_the_configured_lag(synth_cfg):
     wave, events = synthesize_speech(seconds, np.random.default_rng(5), sr, synth_cfg["speech"])
     hop = sr // 60
     frames = int(seconds * FPS)
-    envelope = np.sqrt(np.mean(wave[: frames * hop].reshape(frames, hop).astype(np.float64) ** 2, axis=1))
-    peaks = {}
+    energy = np.log(np.sqrt(np.mean(wave[: frames * hop].reshape(frames, hop).astype(np.float64) ** 2, axis=1)) + 1e-4)
+    onset_envelope = np.clip(np.diff(energy, prepend=energy[0]), 0.0, None)
+    hands = [skel.names.index("RightHand"), skel.names.index("LeftHand")]
     for lag in (0.05, 0.25):
         motion = dict(synth_cfg["motion"], stroke_lag_s=lag)
         take = syn.generate_motion(skel, params, events, frames, FPS, motion, np.random.default_rng(9))
         _, gp = fk(take.quats, take.positions, skel.parents)
-        hands = [skel.names.index("RightHand"), skel.names.index("LeftHand")]
         speed = np.linalg.norm(np.gradient(gp[:, hands], axis=0), axis=-1).sum(axis=1)
-        peaks[lag] = _xcorr_peak(envelope, speed, 45)
-        # The strokes are placed on the stressed syllables only.
-        assert np.isin(np.round(take.strokes[:, 0] - lag, 6), np.round(events.onset[events.stress], 6)).all()
-    assert abs((peaks[0.25] - peaks[0.05]) - 0.2 * FPS) <= 1.5
-    rise, hold, _ = syn.stroke_timing(params, synth_cfg["motion"])
-    # Hand speed peaks during a stroke's rise, which ends half a hold before the apex (onset + lag); the
-    # energy of the stressed syllable lasts about its length after the onset.
-    lo = (0.05 - rise - hold - 0.3) * FPS
-    assert lo <= peaks[0.05] <= 0.05 * FPS, peaks
+        dips = np.clip(gaussian_filter1d(speed, 6.0) - speed, 0.0, None)
+        assert abs(_xcorr_peak(onset_envelope, dips, 30) - lag * FPS) <= 1.0
+        # Strokes only on stressed syllables, most of them; the hands (nearly) stop at every hit.
+        stressed = np.round(events.onset[events.stress], 6)
+        assert np.isin(np.round(take.strokes[:, 0] - lag, 6), stressed).all()
+        assert len(take.strokes) >= 0.6 * stressed.size
+        hit_frames = np.round(take.strokes[:, 0] * FPS).astype(int)
+        dipped = []
+        for h in hit_frames:
+            others = np.abs(hit_frames[hit_frames != h] - h)
+            w = int(min(12, 0.5 * others.min() if others.size else 12))
+            if w >= 4 and w <= h < frames - w:
+                before, after = speed[h - w:h - 2].max(), speed[h + 3:h + w + 1].max()
+                dipped.append(speed[h - 2:h + 3].min() < 0.5 * min(before, after))
+        assert np.mean(dipped) > 0.8, np.mean(dipped)
 
 
 def test_speech_events_are_consistent(synth_cfg):
