@@ -39,9 +39,11 @@ stage:
     heldout:
       model: all       # models/<model>/checkpoint.pt
       takes: heldout   # audio: every held-out take
-      other_from: heldout  # the "other example" of the same style comes from held-out takes
+      other_from: heldout  # the "other example" of the same style comes from held-out takes,
+      other_fallback: train  # or, for a style with one held-out take, from its training takes (null: skip)
     unseen:
       model: no_oration
       takes: heldout
       only_style: ${data.unseen_style}  # audio: held-out takes of the unseen style only
       other_from: any  # every take of that style is unseen by this model
+      other_fallback: null

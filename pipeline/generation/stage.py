@@ -2,6 +2,9 @@
 
 - heldout: the `all` model; for every held-out take, its audio with (a) its own motion as the style
   example ("own") and (b) another held-out take of the same style ("other"), `stage.seeds` seeds each.
+  Where a style has a single held-out take (ZEGGS has one for most styles) the other example comes from
+  `other_fallback` (the training takes): its motion was seen in training, its pairing with this audio not;
+  the manifest's `style_split` says which.
 - unseen: the `no_oration` model; every held-out take of the unseen style (Speech, the paper's
   Oration) with (a) its own motion and (b) another take of that style: none was seen in training.
 
@@ -28,8 +31,8 @@ from pipeline.io import atomic_dir
 log = logging.getLogger(__name__)
 
 # `style` is the style example's BVH (cropped to [style_start, style_stop)); `label` is the audio take's style.
-MANIFEST_COLUMNS = ["file", "take", "label", "audio", "condition", "style", "style_take", "style_start", "style_stop",
-                    "model", "checkpoint", "seed", "temperature", "first_pose"]
+MANIFEST_COLUMNS = ["file", "take", "label", "audio", "condition", "style", "style_take", "style_split", "style_start",
+                    "style_stop", "model", "checkpoint", "seed", "temperature", "first_pose"]
 
 
 def stage_config(overrides: Sequence[str]) -> tuple[str, DictConfig]:
@@ -64,14 +67,22 @@ def plan(manifest: pd.DataFrame, set_cfg: Mapping[str, Any]) -> list[dict[str, A
         audio = audio[audio["style"] == only]
     if audio.empty:
         raise UserError(f"no {set_cfg['takes']} takes{f' of style {only}' if only else ''} in the manifest")
-    pool = takes if set_cfg.get("other_from", "heldout") == "any" else takes[takes["split"] == set_cfg["other_from"]]
+    def pool_of(split: str | None) -> pd.DataFrame:
+        return takes if split == "any" else takes[takes["split"] == split]
+
+    pool, fallback = pool_of(set_cfg.get("other_from", "heldout")), set_cfg.get("other_fallback")
     jobs = []
     for row in audio.to_dict("records"):
         jobs.append({"audio": row, "style": row, "condition": "own"})
         same = pool[(pool["style"] == row["style"]) & (pool["take"] != row["take"])]
+        if same.empty and fallback:
+            # one held-out take per style (as in ZEGGS): another take of the style from `fallback`
+            same = pool_of(fallback)
+            same = same[(same["style"] == row["style"]) & (same["take"] != row["take"])]
+            log.info("%s: no other %s take of style %s; using a %s take", row["take"], set_cfg.get("other_from"),
+                     row["style"], fallback)
         if same.empty:
-            log.warning("%s: no other %s take of style %s; only its own example is used", row["take"],
-                        set_cfg.get("other_from"), row["style"])
+            log.warning("%s: no other take of style %s; only its own example is used", row["take"], row["style"])
             continue
         # the next take of the same style after this one (cyclically): deterministic, each used evenly
         later = same[same["take"] > row["take"]]
@@ -111,7 +122,7 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
                 gen.write([res], tmp / name, audio["wav"], into=tmp)
                 rows.append({"file": name, "take": audio["take"], "label": audio["style"], "audio": audio["wav"],
                              "condition": job["condition"], "style": style["bvh"], "style_take": style["take"],
-                             "style_start": start, "style_stop": stop, "model": set_cfg["model"],
+                             "style_split": style["split"], "style_start": start, "style_stop": stop, "model": set_cfg["model"],
                              "checkpoint": str(checkpoint), "seed": res.seed, "temperature": float(st.temperature),
                              "first_pose": str(st.first_pose)})
         table = pd.DataFrame(rows, columns=MANIFEST_COLUMNS)

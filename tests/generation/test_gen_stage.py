@@ -46,10 +46,14 @@ def test_heldout_set(corpus) -> None:
     own = m[m["condition"] == "own"]
     other = m[m["condition"] == "other"]
     assert sorted(set(own["take"])) == ["002_Happy_1", "003_Happy_2", "004_Sad_1", "005_Speech_1"]
-    # another held-out take of the same style where one exists (Sad and Speech have none held out)
-    assert dict(zip(other["take"], other["style_take"])) == {"002_Happy_1": "003_Happy_2", "003_Happy_2": "002_Happy_1"}
+    # another held-out take of the same style where one exists, else a training take of it (Speech);
+    # Sad has no other take at all
+    assert dict(zip(other["take"], other["style_take"])) == {"002_Happy_1": "003_Happy_2", "003_Happy_2": "002_Happy_1",
+                                                             "005_Speech_1": "006_Speech_2"}
+    assert dict(zip(other["take"], other["style_split"])) == {"002_Happy_1": "heldout", "003_Happy_2": "heldout",
+                                                              "005_Speech_1": "train"}
     assert (own["take"] == own["style_take"]).all()
-    assert len(m) == 2 * (4 + 2) and sorted(set(m["seed"])) == [1234, 1235]
+    assert len(m) == 2 * (4 + 3) and sorted(set(m["seed"])) == [1234, 1235]
     assert (m["first_pose"] == "mean").all() and (m["model"] == "all").all()
     assert set(m["temperature"]) == {1.0}
     assert ((m["style_stop"] - m["style_start"]) == 150).all() and (m["style_start"] == 25).all()
@@ -80,6 +84,9 @@ def test_stage_errors(corpus, tmp_path) -> None:
     assert not (tmp_path / "o").exists()
     with pytest.raises(UserError, match="no heldout takes of style Nope"):
         plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "only_style": "Nope"})
+    # without a fallback a style with one held-out take gets only its own example
+    jobs = plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "other_from": "heldout"})
+    assert [j["audio"]["take"] for j in jobs if j["condition"] == "other"] == ["002_Happy_1", "003_Happy_2"]
 
 
 def test_central_window() -> None:
