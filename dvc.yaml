@@ -97,10 +97,15 @@ stages:
         - pipeline/motion
         - pipeline/audio.py
         - data/processed/manifest.csv
+        - ${data.raw_dir}
         - models/${item.model}/checkpoint.pt
       params:
+        - seed
+        - audio
+        - features
         - generate
         - data.unseen_style
+        - paths
       outs:
         - outputs/${key}
 
