@@ -47,6 +47,7 @@ motion:
   prep_scale: 1.3           # preparation from rest and return to rest take this x stroke_dur
   loop_full_scale: 2.0      # a loop shorter than this x stroke_dur is made proportionally smaller
   loop_width: 1.0           # width of the loop across the stroke direction, relative to its length
+  hit_ramp_s: 0.1           # the hands leave and reach every hit over this long (same shape for every stroke)
   hit_pause_s: 0.15         # background motion (sway, idle) slows to a stop within this of every hit
   other_hand: 0.3           # a one-handed stroke moves the other hand this much
   knee_reach: 0.98          # standing hip-to-ankle distance / leg length (knees never lock straight)

@@ -16,6 +16,15 @@ import numpy as np
 from scipy import signal
 
 
+# The settings (conf/synth/*.yaml, `speech`) that planning and rendering read.
+SPEECH_KEYS = (
+    "attack_s", "breath", "consonant_band_hz", "consonant_level", "consonant_prob", "consonant_s", "f0_declination",
+    "f0_hz", "f0_jitter", "f0_stress_rise", "formant_bandwidth_hz", "lead_in_s", "lead_out_s", "level_dbfs",
+    "level_sd_db", "noise_floor_db", "pause_s", "release_s", "stress_gain_db", "stress_lengthening", "stress_prob",
+    "syllable_s", "syllables_per_word", "tract_scale", "vowels", "word_gap_s", "words_per_phrase",
+)
+
+
 @dataclass(frozen=True)
 class SpeechEvents:
     """Timing of one utterance, in seconds: syllables (S,) with their stress, words, phrases; pauses (P, 2)."""

@@ -35,7 +35,7 @@ from tqdm import tqdm
 
 from pipeline.cli import entry_point
 from pipeline.config import load_params
-from pipeline.data.speech_synth import SpeechEvents, synthesize_speech
+from pipeline.data.speech_synth import SPEECH_KEYS, SpeechEvents, synthesize_speech
 from pipeline.data.zeggs_skeleton import standing_hips_height, toe_radius, zeggs_skeleton
 from pipeline.errors import UserError
 from pipeline.io import atomic_dir
@@ -51,6 +51,15 @@ STYLE_KEYS = (
     "sway_period", "sway_yaw", "bob", "idle_amp", "idle_freq", "finger_curl", "finger_open", "shrug",
     "elbow_out", "stance",
 )
+# Settings of `synth.motion` (the same for every style) and of `synth` itself that the generator reads.
+MOTION_KEYS = (
+    "ankle_forward", "bob_stroke", "chest_stroke", "finger_joint_weights", "finger_spread", "hit_pause_s", "hit_ramp_s",
+    "idle_finger_deg", "idle_hand_cm", "idle_head_deg", "idle_spine_deg", "knee_reach", "look_freq",
+    "loop_full_scale", "loop_max_gap_s", "loop_width", "other_hand", "pause_narrow_cm", "prep_scale",
+    "spine_follow", "stroke_lag_s", "stroke_min_gap", "sway_fore_aft", "toe_out", "wrist_stroke",
+)
+SYNTH_KEYS = ("takes_per_style", "heldout_per_style", "take_seconds", "sample_rate", "speech", "motion", "jitter",
+              "styles")
 # Parameters that a per-take draw may not push below these values.
 _FLOORS = {"stroke_amp": 0.0, "stroke_dur": 0.12, "sway_amp": 0.0, "sway_period": 0.8, "sway_yaw": 0.0,
            "bob": 0.0, "finger_curl": 0.0, "hand_spread": 8.0}
@@ -144,6 +153,20 @@ def smoothstep(u: np.ndarray) -> np.ndarray:
     return u * u * (3.0 - 2.0 * u)
 
 
+def ramp_progress(x: np.ndarray, duration: float, ramp: float) -> np.ndarray:
+    """Progress 0 -> 1 along a segment of `duration` s whose rate rises smoothly over the first `ramp` s, stays
+    constant and falls over the last `ramp` s: every hit is left and reached the same way, however long the
+    segment, so its speed minimum is sharp and symmetric."""
+    tau = min(ramp, 0.5 * duration)
+
+    def rising(z: np.ndarray) -> np.ndarray:  # integral of smoothstep(z / tau)
+        y = np.clip(z / tau, 0.0, 1.0)
+        return tau * (y**3 - 0.5 * y**4) + np.maximum(z - tau, 0.0)
+
+    x = np.clip(x, 0.0, duration)
+    return (rising(x) - rising(x - duration + tau)) / (duration - tau)
+
+
 def plan_strokes(
     events: SpeechEvents, params: Mapping[str, Any], motion: Mapping[str, Any], rng: np.random.Generator
 ) -> np.ndarray:
@@ -221,6 +244,7 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
     prep_s = float(motion["prep_scale"]) * float(params["stroke_dur"])
     margin = 0.5 * float(params["stroke_dur"])
     max_gap = float(motion["loop_max_gap_s"])
+    ramp = float(motion["hit_ramp_s"])
     n = hits.size
     linked = np.zeros(n, dtype=bool)  # linked[i]: a loop joins hit i to hit i + 1
     linked[:-1] = (np.diff(hits) <= max_gap) & (phrase[1:] == phrase[:-1])
@@ -237,17 +261,17 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
     for i in range(n):
         if linked[i]:
             seg = (t >= hits[i]) & (t < hits[i + 1])
-            u = smoothstep((t[seg] - hits[i]) / (hits[i + 1] - hits[i]))
+            u = ramp_progress(t[seg] - hits[i], hits[i + 1] - hits[i], ramp)
             psi[seg] = 2.0 * np.pi * u
             r[seg] = 1.0
             weight[seg] = w[i] + (w[i + 1] - w[i]) * u[:, None]
         else:  # return to rest
             seg = (t >= hits[i]) & (t < rest[i + 1])
-            r[seg] = 1.0 - smoothstep((t[seg] - hits[i]) / (rest[i + 1] - hits[i]))
+            r[seg] = 1.0 - ramp_progress(t[seg] - hits[i], rest[i + 1] - hits[i], ramp)
             weight[seg] = w[i]
         if i == 0 or not linked[i - 1]:  # preparation from rest: up, then down into the hit
             seg = (t >= rest[i]) & (t < hits[i])
-            u = smoothstep((t[seg] - rest[i]) / (hits[i] - rest[i]))
+            u = ramp_progress(t[seg] - rest[i], hits[i] - rest[i], ramp)
             r[seg] = u
             psi[seg] = np.pi * (1.0 + u)
             weight[seg] = w[i]
@@ -526,6 +550,16 @@ def self_ik(
 # ------------------------------------------------------------------------------------------------ the corpus
 
 
+def check_settings(synth: Mapping[str, Any]) -> None:
+    """UserError naming the first setting that `synth` lacks (e.g. a params.yaml older than conf/synth)."""
+    hint = " (params.yaml older than conf/synth? regenerate it: python -m pipeline.config)"
+    for group, keys, have in (("synth", SYNTH_KEYS, synth), ("synth.motion", MOTION_KEYS, synth.get("motion", {})),
+                              ("synth.speech", SPEECH_KEYS, synth.get("speech", {}))):
+        missing = [k for k in keys if k not in have]
+        if missing:
+            raise UserError(f"{group} lacks {', '.join(missing)}{hint}")
+
+
 def style_table(synth: Mapping[str, Any], styles: Sequence[str]) -> dict[str, dict[str, Any]]:
     """Every style's full parameter set (the `default` entry overridden by the style's own entry)."""
     table = synth["styles"]
@@ -661,6 +695,7 @@ def run(cfg: DictConfig) -> Path:
     if "synth" not in cfg or not cfg.synth or "styles" not in cfg.synth:
         raise UserError("params have no `synth` settings (compose conf/synth/ci.yaml into params.yaml)")
     synth = _container(cfg.synth)
+    check_settings(synth)
     out = Path(cfg.data.raw_dir)
     styles = list(cfg.data.styles)
     fps = float(cfg.data.get("fps", 60))

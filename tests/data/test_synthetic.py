@@ -272,6 +272,10 @@ def test_unknown_style_and_missing_settings_are_user_errors(tmp_path):
     with pytest.raises(UserError, match="Jazzy"):
         syn.run(cfg)
     assert not (tmp_path / "x").exists()  # nothing partial left behind
+    stale = _cfg(tmp_path / "z")
+    del stale.synth.motion["loop_width"]
+    with pytest.raises(UserError, match="loop_width"):
+        syn.run(stale)
     empty = OmegaConf.create({"seed": 1, "synth": {}, "data": {"raw_dir": str(tmp_path / "y"), "styles": ["Neutral"]}})
     with pytest.raises(UserError, match="synth"):
         syn.run(empty)
