@@ -145,3 +145,14 @@ def test_cli_errors_are_one_line(tmp_path):
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "anim.npy" in res.stderr
     res = _run(tmp_path, "train.iters=1")
     assert res.returncode == 2 and "variant" in res.stderr
+
+
+@pytest.mark.slow
+def test_ci_default_learns_on_the_synthetic_corpus(tmp_path):
+    """The default (ci) training on the features stage's synthetic output: held-out loss below a mean pose."""
+    features = ROOT / "data" / "processed" / "features"
+    if not (features / "anim.npy").exists():
+        pytest.skip("run `dvc repro features` first")
+    metrics = train(compose(["train.progress=false"]), "all", tmp_path / "all")
+    assert metrics["final_loss"] < metrics["first_loss"]
+    assert metrics["heldout_loss"] < metrics["heldout_mean_pose_loss"]

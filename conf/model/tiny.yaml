@@ -18,3 +18,4 @@ generator:
   hidden_dim: 192
   layers: 1
   init_hidden_dim: 192
+  zero_init_output: true   # output layer starts at zero: the first predictions are the mean pose

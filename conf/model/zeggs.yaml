@@ -19,3 +19,4 @@ generator:
   hidden_dim: 1024     # GRU state
   layers: 2
   init_hidden_dim: 1024  # hidden-state initialiser
+  zero_init_output: false   # PyTorch default init, as the authors

@@ -120,13 +120,17 @@ class RecurrentDecoder(nn.Module):
     """One autoregressive step of the GRU decoder (input Linear + ELU, GRU, output Linear)."""
 
     def __init__(self, pose_dim: int, speech_dim: int, style_dim: int, output_dim: int,
-                 hidden_dim: int, layers: int) -> None:
+                 hidden_dim: int, layers: int, zero_init_output: bool = False) -> None:
         super().__init__()
         cond_dim = pose_dim + speech_dim + style_dim
         self.pose_dim, self.hidden_dim, self.layers = pose_dim, hidden_dim, layers
         self.inp = nn.Linear(cond_dim, hidden_dim)
         self.gru = nn.GRU(cond_dim + hidden_dim, hidden_dim, layers, batch_first=True)
         self.out = nn.Linear(hidden_dim, output_dim)
+        if zero_init_output:
+            # start from the mean pose (normalised output 0) instead of random jitter around it
+            nn.init.zeros_(self.out.weight)
+            nn.init.zeros_(self.out.bias)
 
     def prepare(self, cond: torch.Tensor) -> Prepared:
         """Project the conditioning (speech, style) of all frames (B, T, C) at once."""
@@ -167,7 +171,8 @@ class GestureGenerator(nn.Module):
     """Hidden-state initialiser plus recurrent decoder (parameter container; the loop is in ZeroEGGS)."""
 
     def __init__(self, pose_input_dim: int, pose_output_dim: int, speech_dim: int, style_dim: int,
-                 hidden_dim: int, layers: int, init_hidden_dim: int) -> None:
+                 hidden_dim: int, layers: int, init_hidden_dim: int, zero_init_output: bool = False) -> None:
         super().__init__()
         self.initializer = HiddenStateInitializer(pose_input_dim, style_dim, init_hidden_dim, hidden_dim, layers)
-        self.decoder = RecurrentDecoder(pose_input_dim, speech_dim, style_dim, pose_output_dim, hidden_dim, layers)
+        self.decoder = RecurrentDecoder(pose_input_dim, speech_dim, style_dim, pose_output_dim, hidden_dim, layers,
+                                        zero_init_output)
