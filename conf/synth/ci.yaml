@@ -45,7 +45,7 @@ motion:
   stroke_min_gap: 1.0       # a stressed syllable sooner than this x stroke_dur after the last hit gets no stroke
   loop_max_gap_s: 1.5       # hits of one phrase at most this far apart are joined by a loop (else: rest between)
   prep_scale: 1.3           # preparation from rest and return to rest take this x stroke_dur
-  loop_full_scale: 2.0      # a loop shorter than this x stroke_dur is made proportionally smaller
+  loop_max_scale: 1.5       # loops run at the stroke speed, so longer gaps make larger loops, up to this x amp/2
   loop_width: 1.0           # width of the loop across the stroke direction, relative to its length
   hit_ramp_s: 0.1           # the hands leave and reach every hit over this long (same shape for every stroke)
   hit_pause_s: 0.15         # background motion (sway, idle) slows to a stop within this of every hit

@@ -55,7 +55,7 @@ STYLE_KEYS = (
 MOTION_KEYS = (
     "ankle_forward", "bob_stroke", "chest_stroke", "finger_joint_weights", "finger_spread", "hit_pause_s", "hit_ramp_s",
     "idle_finger_deg", "idle_hand_cm", "idle_head_deg", "idle_spine_deg", "knee_reach", "look_freq",
-    "loop_full_scale", "loop_max_gap_s", "loop_width", "other_hand", "pause_narrow_cm", "prep_scale",
+    "loop_max_scale", "loop_max_gap_s", "loop_width", "other_hand", "pause_narrow_cm", "prep_scale",
     "spine_follow", "stroke_lag_s", "stroke_min_gap", "sway_fore_aft", "toe_out", "wrist_stroke",
 )
 SYNTH_KEYS = ("takes_per_style", "heldout_per_style", "take_seconds", "sample_rate", "speech", "motion", "jitter",
@@ -195,21 +195,33 @@ def plan_strokes(
 
 @dataclass
 class BeatTrack:
-    """Stroke state per frame: loop angle psi (0 at a hit), radius r (0 at rest), per-hand weight (F, 2)."""
+    """Stroke state per frame: loop angle psi (0 at a hit), rest-to-hit factor r (0 at rest), per-hand weight
+    (F, 2), and `loop`, the radius of the loop between two hits relative to the hit offset (0 outside loops)."""
 
     psi: np.ndarray
     r: np.ndarray
     weight: np.ndarray
+    loop: np.ndarray
+
+    def offset(self) -> tuple[np.ndarray, np.ndarray]:
+        """Hand offsets from the hold position (F, 2) along the stroke axis and across it, in units of the hit
+        offset: preparation and return spiral between rest and the hit; a loop is a circle through the hit."""
+        in_loop = self.loop > 0
+        along = np.where(in_loop, 1.0 + self.loop * (np.cos(self.psi) - 1.0), self.r * np.cos(self.psi))
+        across = np.where(in_loop, self.loop * np.sin(self.psi), self.r * np.sin(self.psi))
+        return along[:, None] * self.weight, across[:, None] * self.weight
 
     def activation(self, hand: int | None = None) -> np.ndarray:
-        """1 at a hit, 0 at the top of a loop or at rest; `hand` None: the larger of both hands."""
+        """1 at a hit, lower along a loop, 0 at rest; `hand` None: the larger of both hands."""
         w = self.weight.max(axis=1) if hand is None else self.weight[:, hand]
-        return self.r * 0.5 * (1.0 + np.cos(self.psi)) * w
+        in_loop = self.loop > 0
+        return np.where(in_loop, 1.0 + 0.5 * self.loop * (np.cos(self.psi) - 1.0),
+                        self.r * 0.5 * (1.0 + np.cos(self.psi))) * w
 
     def quadrature(self, hand: int | None = None) -> np.ndarray:
-        """The loop's sideways component (sin psi), which keeps a loop moving between hits."""
+        """The sideways component (sin psi) that keeps body parts moving between hits."""
         w = self.weight.max(axis=1) if hand is None else self.weight[:, hand]
-        return self.r * np.sin(self.psi) * w
+        return np.where(self.loop > 0, self.loop, self.r) * np.sin(self.psi) * w
 
 
 def _rest_time(lo: float, hi: float, onsets: np.ndarray, phrase_starts: np.ndarray, margin: float) -> float:
@@ -232,9 +244,9 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
     phrases) the hands return to rest and prepare the next stroke from there, the turn-around again on a
     syllable onset; the first stroke is prepared from a syllable onset, the last returns to rest."""
     F = t.size
-    psi, r, weight = np.zeros(F), np.zeros(F), np.zeros((F, 2))
+    psi, r, weight, loop = np.zeros(F), np.zeros(F), np.zeros((F, 2)), np.zeros(F)
     if strokes.size == 0:
-        return BeatTrack(psi, r, weight)
+        return BeatTrack(psi, r, weight, loop)
     lag = float(motion["stroke_lag_s"])
     hits = strokes[:, 0]
     w = strokes[:, 1:3] * strokes[:, 3:4]
@@ -248,10 +260,10 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
     n = hits.size
     linked = np.zeros(n, dtype=bool)  # linked[i]: a loop joins hit i to hit i + 1
     linked[:-1] = (np.diff(hits) <= max_gap) & (phrase[1:] == phrase[:-1])
-    # Hits in quick succession get smaller loops, so that the hands' speed stays humanly possible.
-    gaps = np.where(linked[:-1], np.diff(hits), np.inf)
-    near = np.minimum(np.concatenate([[np.inf], gaps]), np.concatenate([gaps, [np.inf]]))
-    w = w * np.clip(near / (float(motion["loop_full_scale"]) * float(params["stroke_dur"])), 0.4, 1.0)[:, None]
+    # Loops run at the style's stroke speed (a loop of stroke_amp across in 2 x stroke_dur): longer gaps give
+    # larger loops, up to loop_max_scale, so that every hit is entered and left at the same speed.
+    half = 0.5 * float(params["stroke_amp"])
+    speed = np.pi * 2.0 * half / (2.0 * float(params["stroke_dur"]))
     rest = np.empty(n + 1)  # rest[i]: the hands are at rest here, before hit i (unlinked pairs only)
     rest[0] = _rest_time(hits[0] - 2.0 * prep_s - margin, hits[0], onsets, phrase_starts, margin)
     rest[0] = min(max(rest[0], hits[0] - 2.0 * prep_s), hits[0] - margin)
@@ -264,6 +276,8 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
             u = ramp_progress(t[seg] - hits[i], hits[i + 1] - hits[i], ramp)
             psi[seg] = 2.0 * np.pi * u
             r[seg] = 1.0
+            cruise = hits[i + 1] - hits[i] - min(ramp, 0.5 * (hits[i + 1] - hits[i]))
+            loop[seg] = min(speed * cruise / (2.0 * np.pi) / max(half, 1e-6), float(motion["loop_max_scale"]))
             weight[seg] = w[i] + (w[i + 1] - w[i]) * u[:, None]
         else:  # return to rest
             seg = (t >= hits[i]) & (t < rest[i + 1])
@@ -275,7 +289,7 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
             r[seg] = u
             psi[seg] = np.pi * (1.0 + u)
             weight[seg] = w[i]
-    return BeatTrack(psi, r, weight)
+    return BeatTrack(psi, r, weight, loop)
 
 
 def beat_clock(hits: np.ndarray, t: np.ndarray, pause: float) -> np.ndarray:
@@ -427,7 +441,8 @@ def generate_motion(
     drop = float(params["pause_drop"]) * (1.0 - beats.r)
     narrow = motion["pause_narrow_cm"] * (1.0 - beats.r)
     sdir, sperp = loop_axes(params["stroke_dir"])
-    loop_r = 0.5 * float(params["stroke_amp"]) * beats.r[:, None] * beats.weight  # (F, 2) loop radius per hand
+    along, across = beats.offset()  # (F, 2) per hand, in units of the hit offset
+    half_amp = 0.5 * float(params["stroke_amp"])
     hn2 = noise(ifreq, 6).reshape(F, 2, 3)
     for side, sx, h in sides:
         hold[:, h, 0] = sx * (0.5 * float(params["hand_spread"]) - 0.5 * narrow)
@@ -468,8 +483,7 @@ def generate_motion(
             arm = _unit(target - Pw[:, j])
             d, e = _loop_plane(arm, _apply(ry, np.array([sx, 0.0, 0.0])), _apply(ry, sdir * [sx, 1.0, 1.0]),
                                _apply(ry, sperp * [sx, 1.0, 1.0]))
-            target = target + loop_r[:, h, None] * (
-                np.cos(beats.psi)[:, None] * d + motion["loop_width"] * np.sin(beats.psi)[:, None] * e)
+            target = target + half_amp * (along[:, h, None] * d + motion["loop_width"] * across[:, h, None] * e)
             self_ik(local, Rw, Pw, j, ix[f"{side}ForeArm"], ix[f"{side}Hand"], target, pole, (0.88, 0.96),
                     np.array([0.0, 0.0, 1.0]), off, parents)
         elif name.endswith("UpLeg") and not name.endswith("UpLegEnd"):

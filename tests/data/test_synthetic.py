@@ -273,6 +273,7 @@ def test_unknown_style_and_missing_settings_are_user_errors(tmp_path):
         syn.run(cfg)
     assert not (tmp_path / "x").exists()  # nothing partial left behind
     stale = _cfg(tmp_path / "z")
+    OmegaConf.set_struct(stale, False)
     del stale.synth.motion["loop_width"]
     with pytest.raises(UserError, match="loop_width"):
         syn.run(stale)
