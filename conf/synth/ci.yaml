@@ -49,11 +49,12 @@ motion:
   loop_width: 1.0           # width of the loop across the stroke direction, relative to its length
   hit_ramp_s: 0.1           # the hands leave and reach every hit over this long (same shape for every stroke)
   hit_pause_s: 0.15         # background motion (sway, idle) slows to a stop within this of every hit
+  rest_pause: 0.8           # ... and to a stop at the hands' rest between runs, over this x the time around it
   other_hand: 0.3           # a one-handed stroke moves the other hand this much
   knee_reach: 0.98          # standing hip-to-ankle distance / leg length (knees never lock straight)
   ankle_forward: -1.0
   toe_out: 8.0
-  sway_fore_aft: 0.8        # fore-aft sway amplitude relative to the lateral one
+  sway_fore_aft: 1.0        # fore-aft sway amplitude relative to the lateral one
   spine_follow: 0.6         # fraction of the hips' sway roll the spine takes back (keeps the head over the feet)
   chest_stroke: 2.5         # chest pitch at a hit (and roll along the loop), per 10 cm of stroke amplitude
   bob_stroke: 1.0           # hips dip at a hit (and sway fore-aft along the loop), relative to `bob`

@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import logging
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -55,7 +55,7 @@ STYLE_KEYS = (
 MOTION_KEYS = (
     "ankle_forward", "bob_stroke", "chest_stroke", "finger_joint_weights", "finger_spread", "hit_pause_s", "hit_ramp_s",
     "idle_finger_deg", "idle_hand_cm", "idle_head_deg", "idle_spine_deg", "knee_reach", "look_freq",
-    "loop_max_scale", "loop_max_gap_s", "loop_width", "other_hand", "pause_narrow_cm", "prep_scale",
+    "loop_max_scale", "loop_max_gap_s", "loop_width", "other_hand", "pause_narrow_cm", "prep_scale", "rest_pause",
     "spine_follow", "stroke_lag_s", "stroke_min_gap", "sway_fore_aft", "toe_out", "wrist_stroke",
 )
 SYNTH_KEYS = ("takes_per_style", "heldout_per_style", "take_seconds", "sample_rate", "speech", "motion", "jitter",
@@ -202,6 +202,7 @@ class BeatTrack:
     r: np.ndarray
     weight: np.ndarray
     loop: np.ndarray
+    rests: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (R, 2): rest time, room either side
 
     def offset(self) -> tuple[np.ndarray, np.ndarray]:
         """Hand offsets from the hold position (F, 2) along the stroke axis and across it, in units of the hit
@@ -289,15 +290,18 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
             r[seg] = u
             psi[seg] = np.pi * (1.0 + u)
             weight[seg] = w[i]
-    return BeatTrack(psi, r, weight, loop)
+    # Rest moments between runs (not before the first or after the last run) and the time around them.
+    inner = np.flatnonzero(~linked[:-1]) + 1
+    room = np.minimum(rest[inner] - hits[inner - 1], hits[inner] - rest[inner])
+    return BeatTrack(psi, r, weight, loop, np.stack([rest[inner], room], axis=1).reshape(-1, 2))
 
 
-def beat_clock(hits: np.ndarray, t: np.ndarray, pause: float) -> np.ndarray:
-    """Warped time (F,) that runs at rate 1 except around each hit, where it slows to a stop (raised cosine
-    dip of half-width `pause` s); background motion driven by it stands still at the hits."""
-    if hits.size == 0 or pause <= 0.0:
+def beat_clock(stops: np.ndarray, widths: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Warped time (F,) that runs at rate 1 except around each stop, where it slows to a standstill (raised
+    cosine dip of half-width `widths` s); background motion driven by it stands still at the stops."""
+    if stops.size == 0:
         return t.copy()
-    x = (t[:, None] - hits[None, :]) / pause
+    x = (t[:, None] - stops[None, :]) / np.maximum(widths, 1e-6)[None, :]
     dip = np.where(np.abs(x) < 1.0, 0.5 * (1.0 + np.cos(np.pi * x)), 0.0).max(axis=1)
     rate = 1.0 - dip
     dt = t[1] - t[0] if t.size > 1 else 1.0
@@ -357,7 +361,11 @@ def generate_motion(
     q_any = beats.quadrature()
     # Background motion (sway, bounce, idle) runs on a clock that stops briefly at every hit, so that the whole
     # body punctuates the beat and a hit is a speed minimum of the body, not only of the hands.
-    tw = beat_clock(strokes[:, 0], t, float(motion["hit_pause_s"]))
+    # It stops at the rest moments between runs of strokes too (in pauses), where the hands come to rest.
+    stops = np.concatenate([strokes[:, 0], beats.rests[:, 0]])
+    widths = np.concatenate([np.full(len(strokes), float(motion["hit_pause_s"])),
+                             float(motion["rest_pause"]) * beats.rests[:, 1]])
+    tw = beat_clock(stops, widths, t)
 
     def noise(freq: float, size: int = 1) -> np.ndarray:
         raw = smooth_noise(rng, F, freq, fps, size)
