@@ -59,7 +59,7 @@ motion:
   chest_stroke: 2.5         # chest pitch at a hit (and roll along the loop), per 10 cm of stroke amplitude
   bob_stroke: 1.0           # hips dip at a hit (and sway fore-aft along the loop), relative to `bob`
   pause_narrow_cm: 4.0      # hands come closer together at rest
-  wrist_stroke: 12.0        # wrist flexion at a stroke apex
+  wrist_stroke: 12.0        # wrist flexion at a hit
   idle_hand_cm: 1.2         # idle motion at idle_amp 1
   idle_spine_deg: 0.8
   idle_head_deg: 2.0
@@ -88,13 +88,14 @@ jitter:
 #  hand_height  wrist height above the ground at the hold position while speaking
 #  hand_spread  distance between the wrists;   hand_forward: wrists in front of the chest
 #  pause_drop   how much lower the hands rest during pauses
-#  stroke_amp/dur/prob/dir  beat strokes on stressed syllables: size, duration, chance, direction [out, up, fwd]
+#  stroke_amp/dur/prob/dir  beat strokes on stressed syllables: size (cm; the loop is this across), duration
+#               (s; a loop of stroke_amp takes 2 x stroke_dur), chance, direction into the hit [out, up, fwd]
 #  two_hand     chance that a stroke uses both hands (else one, either side)
 #  lean / head_pitch / head_roll  posture: forward lean of the spine, head down, head tilt
 #  head_look    slow random looking around (yaw);  nod / shake: head pitch / yaw per stroke
 #  sway_amp/period/yaw  lateral body sway (cm), its period (s, short enough for a 4 s example), hip yaw (deg)
 #  bob          vertical bounce (at twice the sway rate);  idle_amp/freq: idle motion scale and rate
-#  finger_curl  resting finger flexion;  finger_open: fingers open at a stroke apex
+#  finger_curl  resting finger flexion;  finger_open: fingers open at a hit
 #  shrug        clavicle lift;  elbow_out: elbows away from the body;  stance: half distance between the feet
 styles:
   default:

@@ -8,11 +8,15 @@ hand height, spread and sway of every take, so that evaluation can check that ge
 
 The motion is built from a few signals, all vectorised over frames:
 - beat strokes: hits a fixed lag after stressed syllables' onsets; within a phrase the hands travel a loop
-  from hit to hit (up, then down into the next hit) so that the speed falls to zero only at the hits (a
-  speed minimum is what beat metrics detect); a run of strokes is prepared from rest and returns to it;
+  from hit to hit (a circle through the hit, across the arm, at the style's stroke speed) so that the
+  speed falls to zero only at the hits (a speed minimum is what beat metrics detect); a run of strokes is
+  prepared from rest and returns to it, the rest moment on a syllable onset;
 - hands at the style's hold position while gesturing, lower and closer at rest (in pauses);
-- body sway (hips, short period so a 4 s example shows a whole cycle), bounce, and idle noise;
-- posture: spine lean, head pitch and tilt, shoulder shrug, finger curl.
+- body sway (hips circling, with a short period so that a 4 s example shows whole cycles), bounce and idle
+  noise, all on a clock that stops at the hits and at the rest moments, so that the body punctuates the
+  beat with the hands;
+- posture: spine lean, head pitch and tilt, shoulder shrug, finger curl; chest, head and hips follow the
+  stroke loops a little.
 Hands are placed by analytic two-bone IK at targets given in cm in the chest's ground frame, so the hold
 height and spread of a style are what its parameters say (the order of shoulder rotations cannot make raised
 hands drift apart); legs are solved the same way to ankles fixed on the ground (feet planted).

@@ -300,3 +300,14 @@ def test_block_standard_deviations_within_a_factor_two_of_the_real_data(official
     for block, sl in block_slices(75).items():
         ratio = anim[:, sl].std() / real[sl][0]
         assert 0.5 < ratio < 2.0, (block, ratio)
+
+
+def test_full_setting_is_the_size_of_the_real_dataset():
+    """conf/synth/full.yaml: about 135 minutes over the 19 styles (DESIGN.md section 1: 134.65 min)."""
+    cfg = compose(["synth=full"])
+    n_takes = len(cfg.data.styles) * cfg.synth.takes_per_style
+    minutes = n_takes * float(np.mean(cfg.synth.take_seconds)) / 60.0
+    assert abs(minutes - 135.0) < 5.0
+    ci = compose([])
+    ci_minutes = len(ci.data.styles) * ci.synth.takes_per_style * float(np.mean(ci.synth.take_seconds)) / 60.0
+    assert ci_minutes < 30.0 and ci.synth.heldout_per_style >= 1
