@@ -523,6 +523,9 @@ def generate_motion(
         "sway": float(np.linalg.norm(hips_v, axis=-1).mean()),
         "shoulder_height": float(Pw[:, [ix["RightArm"], ix["LeftArm"]], 1].mean()),
         "head_height": float(Pw[:, ix["Head"], 1].mean()),
+        # The background clock stops at hits and rests: sway cycles take sway_period / clock_rate seconds.
+        "clock_rate": float(tw[-1] / max(t[-1], 1e-9)),
+        "strokes_per_s": float(len(strokes) / max(t[-1], 1e-9)),
     }
     return Take(quats=quats, positions=positions, strokes=strokes, measured=measured)
 
@@ -705,6 +708,8 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
             "hand_spread": "mean distance between the wrists",
             "hand_radius": "mean horizontal distance of the wrists from the Hips",
             "sway": "mean horizontal speed of the Hips (cm/s)",
+            "clock_rate": "mean rate of the background clock (sway, idle), which stops at hits and rests",
+            "strokes_per_s": "beat strokes (hits) per second",
         },
         "styles": table,
         "takes": takes_json,
