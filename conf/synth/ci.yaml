@@ -57,7 +57,7 @@ motion:
   sway_fore_aft: 1.0        # fore-aft sway amplitude relative to the lateral one
   spine_follow: 0.6         # fraction of the hips' sway roll the spine takes back (keeps the head over the feet)
   chest_stroke: 2.5         # chest pitch at a hit (and roll along the loop), per 10 cm of stroke amplitude
-  bob_stroke: 1.0           # hips dip at a hit (and sway fore-aft along the loop), relative to `bob`
+  bob_stroke: 1.4           # hips dip at a hit (and sway fore-aft along the loop), relative to `bob`
   pause_narrow_cm: 4.0      # hands come closer together at rest
   wrist_stroke: 12.0        # wrist flexion at a hit
   idle_hand_cm: 1.2         # idle motion at idle_amp 1
