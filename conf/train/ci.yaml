@@ -6,7 +6,7 @@ out_dir: ${paths.models}          # writes <out_dir>/<variant>/
 variants:
   all: []
   no_oration: ["${data.unseen_style}"]
-iters: 1500
+iters: 600
 batch_size: 16
 window: 64                        # target window, frames
 style_min: 128                    # style example length: even, uniform in [style_min, style_max], per batch
