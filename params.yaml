@@ -56,9 +56,9 @@ synth:
     - 0.02
     - 0.08
     pause_s:
-    - 0.45
-    - 1.1
-    stress_prob: 0.6
+    - 0.3
+    - 0.8
+    stress_prob: 0.8
     consonant_prob: 0.8
     consonant_s:
     - 0.035
@@ -110,21 +110,25 @@ synth:
       - 1350
       - 1690
   motion:
-    stroke_lag_s: 0.06
-    stroke_apex_frac: 0.35
-    stroke_min_gap: 0.7
-    activity_smooth_s: 0.18
-    knee_reach: 0.94
+    stroke_lag_s: 0.05
+    stroke_min_gap: 1.0
+    loop_max_gap_s: 1.5
+    prep_scale: 1.3
+    loop_max_scale: 1.5
+    loop_width: 1.0
+    hit_ramp_s: 0.1
+    hit_pause_s: 0.15
+    rest_pause: 0.8
+    other_hand: 0.3
+    knee_reach: 0.98
     ankle_forward: -1.0
     toe_out: 8.0
-    sway_fore_aft: 0.5
+    sway_fore_aft: 1.0
     spine_follow: 0.6
     chest_stroke: 2.5
-    bob_stroke: 0.5
-    phrase_jitter_cm: 2.5
+    bob_stroke: 1.4
     pause_narrow_cm: 4.0
     wrist_stroke: 12.0
-    shrug_stroke: 1.5
     idle_hand_cm: 1.2
     idle_spine_deg: 0.8
     idle_head_deg: 2.0
@@ -161,7 +165,7 @@ synth:
       pause_drop: 8.0
       stroke_amp: 9.0
       stroke_dur: 0.34
-      stroke_prob: 0.75
+      stroke_prob: 0.9
       stroke_dir:
       - 0.1
       - -0.8
@@ -176,7 +180,7 @@ synth:
       sway_amp: 5.0
       sway_period: 2.2
       sway_yaw: 10.0
-      bob: 0.6
+      bob: 1.5
       idle_amp: 1.0
       idle_freq: 0.6
       finger_curl: 22.0
@@ -254,7 +258,7 @@ synth:
       sway_amp: 9.0
       sway_period: 2.0
       sway_yaw: 16.0
-      bob: 0.8
+      bob: 2.0
       finger_curl: 15.0
       elbow_out: 0.3
     Happy:
@@ -272,7 +276,7 @@ synth:
       head_pitch: -5.0
       sway_amp: 6.5
       sway_period: 1.4
-      bob: 2.0
+      bob: 2.5
       finger_curl: 12.0
       finger_open: 18.0
     Laughing:
@@ -285,7 +289,7 @@ synth:
       nod: 6.0
       sway_amp: 5.0
       sway_period: 1.2
-      bob: 2.5
+      bob: 3.0
       idle_amp: 1.5
       idle_freq: 1.5
     Neutral: {}
@@ -301,7 +305,7 @@ synth:
       sway_amp: 3.0
       sway_period: 2.6
       sway_yaw: 5.0
-      bob: 0.3
+      bob: 0.8
       idle_amp: 1.3
       idle_freq: 2.0
       finger_curl: 35.0
@@ -345,7 +349,7 @@ synth:
       sway_amp: 2.5
       sway_period: 2.6
       sway_yaw: 5.0
-      bob: 0.2
+      bob: 0.5
       shrug: -3.0
       finger_curl: 30.0
       elbow_out: 0.2
@@ -422,7 +426,7 @@ synth:
       sway_amp: 0.6
       sway_period: 2.6
       sway_yaw: 1.5
-      bob: 0.1
+      bob: 0.2
       idle_amp: 0.3
     Threatening:
       hand_height: 126.0
@@ -451,7 +455,7 @@ synth:
       head_pitch: 14.0
       sway_amp: 4.0
       sway_period: 2.6
-      bob: 0.3
+      bob: 0.8
       idle_freq: 0.4
       shrug: -2.0
 audio:
@@ -491,6 +495,7 @@ model:
     hidden_dim: 192
     layers: 1
     init_hidden_dim: 192
+    zero_init_output: true
 train:
   features_dir: data/processed/features
   out_dir: models
@@ -498,7 +503,7 @@ train:
     all: []
     no_oration:
     - Speech
-  iters: 1500
+  iters: 600
   batch_size: 16
   window: 64
   style_min: 128
@@ -538,7 +543,7 @@ train:
     growth: 0.01
   precision: fp32
   device: auto
-  threads: 0
+  threads: 1
   eval:
     batches: 4
     batch_size: 16
@@ -572,6 +577,8 @@ generate:
   precision: fp32
   precision_digits: 6
   device: cpu
+  threads: null
+  loop_threads: 1
   label_window: 512
   stage:
     seeds: 2
@@ -583,11 +590,13 @@ generate:
         model: all
         takes: heldout
         other_from: heldout
+        other_fallback: train
       unseen:
         model: no_oration
         takes: heldout
         only_style: Speech
         other_from: any
+        other_fallback: null
 evaluate:
   sets:
   - heldout
@@ -688,10 +697,10 @@ stats:
       dataset: TSG
       participants: 21
     variance:
-      participant: 0.25
+      participant: 0.35
       page: 0.05
-      participant_system: 0.15
-      residual: 0.55
+      participant_system: 0.08
+      residual: 0.52
     style_shift:
       ZEGGS:
         Happy: -25
@@ -740,7 +749,7 @@ stats:
           - 71.0
           - 19.0
           MM:
-          - 41.0
+          - 38.0
           - 21.0
           ZEGGS:
           - 48.9
