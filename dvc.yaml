@@ -68,7 +68,8 @@ stages:
       plots:
         - models/${item}/plots/loss.csv:
             cache: false
-            x: iteration
+            x: iter
+            y: loss
 
   labels:
     foreach: [all, no_oration]
