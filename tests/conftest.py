@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -32,3 +33,12 @@ def official_dir() -> Path:
 def realdata_dir() -> Path:
     """../shared/realdata: real third-party BVH and speech files."""
     return _need(SHARED / "realdata")
+
+
+@pytest.fixture(autouse=True)
+def _restore_denormals():
+    """Generation entry points flush denormals process-wide; later tests in the worker need IEEE floats."""
+    yield
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_flush_denormal(False)
