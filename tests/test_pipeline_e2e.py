@@ -47,18 +47,25 @@ def test_every_stage_produced_its_outputs(repro: Path) -> None:
     assert (repro / "data/processed/manifest.csv").is_file()
     for name in ("anim.npy", "audio.npy", "clips.csv", "stats.npz", "skeleton.json"):
         assert (repro / "data/processed/features" / name).is_file()
-    stages = (repro / "dvc.yaml").read_text()
-    if "train:" in stages:
-        for variant in ("all", "no_oration"):
-            assert (repro / "models" / variant / "checkpoint.pt").is_file()
-    if "generate:" in stages:
-        for s in ("heldout", "unseen"):
-            assert (repro / "outputs" / s / "manifest.csv").is_file()
-    if "evaluate:" in stages:
-        metrics = json.loads((repro / "reports/metrics.json").read_text())
-        assert {"heldout", "unseen"} <= set(metrics)
-    if "stats:" in stages:
-        assert (repro / "reports/stats/anova.csv").is_file()
+    for variant in ("all", "no_oration"):
+        for name in ("checkpoint.pt", "stats.npz", "metrics.json", "style_labels.npz"):
+            assert (repro / "models" / variant / name).is_file()
+        learnt = json.loads((repro / "models" / variant / "metrics.json").read_text())
+        assert learnt["heldout_loss"] < learnt["heldout_mean_pose_loss"]
+    for s in ("heldout", "unseen"):
+        assert (repro / "outputs" / s / "manifest.csv").is_file()
+    metrics = json.loads((repro / "reports/metrics.json").read_text())
+    for s in ("heldout", "unseen"):
+        for key in ("fd_raw", "fd_kinetic", "hellinger_speed", "hellinger_accel", "beat_align",
+                    "beat_align_mismatched_gt", "jerk", "foot_sliding", "diversity"):
+            assert key in metrics[s], (s, key)
+    assert {"style_corr_hand_height", "style_corr_sway"} <= set(metrics["heldout"])
+    assert {"oration_recognized", "oration_hand_height", "oration_gt_hand_height",
+            "highest_training_style_hand_height"} <= set(metrics["unseen"])
+    assert (repro / "reports/figures/style_pca.png").is_file()
+    assert any((repro / "reports/previews").glob("*.gif"))
+    for name in ("anova.csv", "posthoc.csv", "table.md", "boxplot.png"):
+        assert (repro / "reports/stats" / name).is_file()
 
 
 def test_pipeline_is_up_to_date_after_repro(repro: Path) -> None:
