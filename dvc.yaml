@@ -149,6 +149,9 @@ stages:
       - analysis/simulate.py
       - analysis/options.py
       - analysis/errors.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/cli.py
     params:
       - stats.simulate
     outs:
@@ -169,6 +172,9 @@ stages:
       - analysis/plots.py
       - analysis/options.py
       - analysis/errors.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/cli.py
     params:
       - stats.analysis
     outs:
