@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np

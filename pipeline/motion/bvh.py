@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
+from pipeline.motion import rotations as rot
 
 log = logging.getLogger(__name__)
 
@@ -698,16 +698,6 @@ def _check_order(order: str) -> str:
     return up
 
 
-def _quats_to_euler(quats: np.ndarray, order: str) -> np.ndarray:
-    """(..., 4) w-first -> (..., 3) intrinsic Euler degrees in `order`."""
-    shape = quats.shape[:-1]
-    with warnings.catch_warnings():
-        # at gimbal lock scipy picks one of the equivalent angle sets; it is still the same rotation
-        warnings.filterwarnings("ignore", message="Gimbal lock detected")
-        e = Rotation.from_quat(quats.reshape(-1, 4), scalar_first=True).as_euler(order, degrees=True)
-    return e.reshape(*shape, 3)
-
-
 def _continuous_euler(euler: np.ndarray) -> np.ndarray:
     """Unwrap Euler angles along frames (steps of 360 degrees): same rotations, no spins in importers' curves."""
     return np.unwrap(euler, period=360.0, axis=0) if euler.shape[0] > 1 else euler
@@ -738,7 +728,7 @@ def local_to_bvh(
     pos_set = {int(j) for j in position_joints}
     rot_names = [f"{a}rotation" for a in order]
     channels = [(["Xposition", "Yposition", "Zposition"] if j in pos_set else []) + rot_names for j in range(J)]
-    euler = _continuous_euler(_quats_to_euler(quats, order))  # (F, J, 3)
+    euler = _continuous_euler(rot.quat_to_euler(quats, order))  # (F, J, 3)
     blocks = []
     for j in range(J):
         if j in pos_set:
@@ -757,30 +747,6 @@ def local_to_bvh(
 
 
 # --------------------------------------------------------------------------------------- resampling
-
-
-def _unroll(quats: np.ndarray) -> np.ndarray:
-    """Flip signs along axis 0 so consecutive quaternions have a non-negative dot product."""
-    if quats.shape[0] < 2:
-        return quats.copy()
-    dots = np.sum(quats[1:] * quats[:-1], axis=-1)
-    flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
-    out = quats.copy()
-    out[1:] *= flips[..., None]
-    return out
-
-
-def _slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Slerp between unit quaternions a and b (same hemisphere) at t in [0, 1], broadcasting t over (..., 1)."""
-    dot = np.clip(np.sum(a * b, axis=-1, keepdims=True), -1.0, 1.0)
-    theta = np.arccos(dot)
-    sin = np.sin(theta)
-    small = sin < 1e-8
-    safe = np.where(small, 1.0, sin)
-    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
-    wb = np.where(small, t, np.sin(t * theta) / safe)
-    q = wa * a + wb * b
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def source_rate(frame_time: float) -> float:
@@ -826,12 +792,12 @@ def resample(bvh: BVH, fps: float) -> BVH:
         m[:, partial] = np.unwrap(m[:, partial], period=360.0, axis=0)
         motion = m[i0] * (1.0 - t) + m[i0 + 1] * t
         if full:
-            quats = _unroll(_euler_to_quats(bvh)[:, full])
-            q = _slerp(quats[i0], quats[i0 + 1], t[:, :, None])
+            quats = rot.quat_unroll(_euler_to_quats(bvh)[:, full], axis=0)
+            q = rot.quat_slerp(quats[i0], quats[i0 + 1], t[:, :, None])
             for order in {layout[j][0] for j in full}:
                 sel = [k for k, j in enumerate(full) if layout[j][0] == order]
                 cols = np.array([layout[full[k]][1] for k in sel])
-                motion[:, cols] = _continuous_euler(_quats_to_euler(q[:, sel], order))
+                motion[:, cols] = _continuous_euler(rot.quat_to_euler(q[:, sel], order))
     return BVH(
         names=list(bvh.names),
         parents=bvh.parents.copy(),
