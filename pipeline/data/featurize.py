@@ -96,18 +96,6 @@ def _worker(args: tuple[dict[str, Any], dict[str, Any]]) -> list[Clip]:
     return take_clips(row, cfg)
 
 
-def block_std(x: np.ndarray, slices: Mapping[str, slice]) -> np.ndarray:
-    """One standard deviation per feature block, over all of the block's values, broadcast to every dim.
-
-    Centred on the block's overall mean, not per dimension: that is how the authors' released
-    statistics are made (their lpos std equals the spread of the bone offsets themselves).
-    """
-    std = np.empty(x.shape[1])
-    for sl in slices.values():
-        std[sl] = x[:, sl].std()
-    return std
-
-
 def frame_mask(clips: pd.DataFrame, total: int, trim: int, keep: np.ndarray) -> np.ndarray:
     """Boolean mask of frames in the kept clips, skipping `trim` frames at each end of every clip."""
     mask = np.zeros(total, dtype=bool)
@@ -116,29 +104,53 @@ def frame_mask(clips: pd.DataFrame, total: int, trim: int, keep: np.ndarray) -> 
     return mask
 
 
+def _chunked_moments(x: np.ndarray, rows: np.ndarray, chunk: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-dimension mean and mean squared deviation over `rows`, two passes in float64 chunks.
+
+    Chunking keeps memory at one chunk instead of a float64 copy of the corpus (9 GB for the full one).
+    """
+    total = np.zeros(x.shape[1])
+    for i in range(0, len(rows), chunk):
+        total += x[rows[i:i + chunk]].sum(axis=0, dtype=np.float64)
+    mean = total / len(rows)
+    sq = np.zeros(x.shape[1])
+    for i in range(0, len(rows), chunk):
+        sq += np.square(x[rows[i:i + chunk]] - mean).sum(axis=0, dtype=np.float64)
+    return mean, sq / len(rows)
+
+
+def _pooled_std(mean: np.ndarray, msd: np.ndarray) -> float:
+    """Std over all values of a group of dimensions, about the group's overall mean (law of total variance)."""
+    return float(np.sqrt(np.mean(msd) + np.var(mean)))
+
+
 def compute_stats(
-    anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5
+    anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5,
+    chunk: int = 65536,
 ) -> dict[str, np.ndarray]:
     """Normalisation statistics over the masked frames (DESIGN.md section 2).
 
-    Input: per-dimension mean, one std per block. Output (pose state y): per-dimension mean and std,
-    constant dimensions (std below `eps`) get std 1 so that normalising them is a no-op. Audio:
-    per-dimension mean and one std over all values of all bins, as in the authors' statistics.
+    Input: per-dimension mean, one std per block over all of the block's values, centred on the block's
+    overall mean: that is how the authors' released statistics are made (their lpos std equals the
+    spread of the bone offsets themselves). Output (pose state y): per-dimension mean and std; constant
+    dimensions (std below `eps`) get std 1 so that normalising them is a no-op. Audio: per-dimension
+    mean and one std over all values of all bins, as in the authors' statistics.
     """
     if not mask.any():
         raise UserError("no training frames to compute normalisation statistics from")
-    x = anim[mask].astype(np.float64)
-    in_mean = x.mean(axis=0)
-    in_std = block_std(x, block_slices(num_joints))
-    y = x[:, : output_dim(num_joints)]
-    out_std = y.std(axis=0)
-    a = audio[mask].astype(np.float64)
-    a_mean = a.mean(axis=0)
-    a_std = np.full(a.shape[1], a.std())
+    rows = np.flatnonzero(mask)
+    in_mean, in_msd = _chunked_moments(anim, rows, chunk)
+    in_std = np.empty(anim.shape[1])
+    for sl in block_slices(num_joints).values():
+        in_std[sl] = _pooled_std(in_mean[sl], in_msd[sl])
+    out_dim = output_dim(num_joints)
+    out_std = np.sqrt(in_msd[:out_dim])
+    a_mean, a_msd = _chunked_moments(audio, rows, chunk)
+    a_std = np.full(audio.shape[1], _pooled_std(a_mean, a_msd))
     return {
         "anim_input_mean": in_mean.astype(np.float32),
         "anim_input_std": np.where(in_std < eps, 1.0, in_std).astype(np.float32),
-        "anim_output_mean": y.mean(axis=0).astype(np.float32),
+        "anim_output_mean": in_mean[:out_dim].astype(np.float32),
         "anim_output_std": np.where(out_std < eps, 1.0, out_std).astype(np.float32),
         "audio_input_mean": a_mean.astype(np.float32),
         "audio_input_std": np.where(a_std < eps, 1.0, a_std).astype(np.float32),
