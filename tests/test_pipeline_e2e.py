@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -21,8 +22,24 @@ def _tracked_files() -> list[str]:
     return [f for f in out.stdout.splitlines() if (ROOT / f).is_file()]
 
 
+@dataclass
+class Repro:
+    """A reproduced copy of the repository and the environment its commands run in."""
+
+    path: Path
+    env: dict
+
+
+def run_repro(repo: Path, env: dict) -> Repro:
+    """Run `dvc repro` in `repo` (a git repository) and check that it succeeded."""
+    run = subprocess.run([sys.executable, "-m", "dvc", "repro"], cwd=repo, env=env, capture_output=True, text=True)
+    (repo / "repro.log").write_text(run.stdout + run.stderr)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
+    return Repro(repo, env)
+
+
 @pytest.fixture(scope="module")
-def repro(tmp_path_factory) -> Path:
+def repro(tmp_path_factory) -> Repro:
     """A copy of the working tree (what a fresh clone holds), with `dvc repro` run in it."""
     repo = tmp_path_factory.mktemp("clone")
     for rel in _tracked_files():
@@ -35,26 +52,23 @@ def repro(tmp_path_factory) -> Path:
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
         subprocess.run(cmd, cwd=repo, check=True, env=env)
-    run = subprocess.run([sys.executable, "-m", "dvc", "repro"], cwd=repo, env=env, capture_output=True, text=True)
-    (repo / "repro.log").write_text(run.stdout + run.stderr)
-    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
-    repo.env = env  # type: ignore[attr-defined]
-    return repo
+    return run_repro(repo, env)
 
 
-def test_every_stage_produced_its_outputs(repro: Path) -> None:
-    assert (repro / "data/raw/synthetic/info.csv").is_file()
-    assert (repro / "data/processed/manifest.csv").is_file()
+def test_every_stage_produced_its_outputs(repro: Repro) -> None:
+    root = repro.path
+    assert (root / "data/raw/synthetic/info.csv").is_file()
+    assert (root / "data/processed/manifest.csv").is_file()
     for name in ("anim.npy", "audio.npy", "clips.csv", "stats.npz", "skeleton.json"):
-        assert (repro / "data/processed/features" / name).is_file()
+        assert (root / "data/processed/features" / name).is_file()
     for variant in ("all", "no_oration"):
         for name in ("checkpoint.pt", "stats.npz", "metrics.json", "style_labels.npz"):
-            assert (repro / "models" / variant / name).is_file()
-        learnt = json.loads((repro / "models" / variant / "metrics.json").read_text())
+            assert (root / "models" / variant / name).is_file()
+        learnt = json.loads((root / "models" / variant / "metrics.json").read_text())
         assert learnt["heldout_loss"] < learnt["heldout_mean_pose_loss"]
     for s in ("heldout", "unseen"):
-        assert (repro / "outputs" / s / "manifest.csv").is_file()
-    metrics = json.loads((repro / "reports/metrics.json").read_text())
+        assert (root / "outputs" / s / "manifest.csv").is_file()
+    metrics = json.loads((root / "reports/metrics.json").read_text())
     for s in ("heldout", "unseen"):
         for key in ("fd_raw", "fd_kinetic", "hellinger_speed", "hellinger_accel", "beat_align",
                     "beat_align_mismatched_gt", "jerk", "foot_sliding", "diversity"):
@@ -62,21 +76,21 @@ def test_every_stage_produced_its_outputs(repro: Path) -> None:
     assert {"style_corr_hand_height", "style_corr_sway"} <= set(metrics["heldout"])
     assert {"oration_recognized", "oration_hand_height", "oration_gt_hand_height",
             "highest_training_style_hand_height"} <= set(metrics["unseen"])
-    assert (repro / "reports/figures/style_pca.png").is_file()
-    assert any((repro / "reports/previews").glob("*.gif"))
+    assert (root / "reports/figures/style_pca.png").is_file()
+    assert any((root / "reports/previews").glob("*.gif"))
     for name in ("anova.csv", "posthoc.csv", "table.md", "boxplot.png"):
-        assert (repro / "reports/stats" / name).is_file()
+        assert (root / "reports/stats" / name).is_file()
 
 
-def test_pipeline_is_up_to_date_after_repro(repro: Path) -> None:
-    out = subprocess.run([sys.executable, "-m", "dvc", "status"], cwd=repro, env=repro.env, capture_output=True,
+def test_pipeline_is_up_to_date_after_repro(repro: Repro) -> None:
+    out = subprocess.run([sys.executable, "-m", "dvc", "status"], cwd=repro.path, env=repro.env, capture_output=True,
                          text=True)
     assert out.returncode == 0
     assert "up to date" in out.stdout.lower(), out.stdout
 
 
-def test_metrics_and_plots_show(repro: Path) -> None:
-    for cmd in (["metrics", "show"], ["plots", "show", "-o", str(repro / "plots_html")]):
-        out = subprocess.run([sys.executable, "-m", "dvc", *cmd], cwd=repro, env=repro.env, capture_output=True,
+def test_metrics_and_plots_show(repro: Repro) -> None:
+    for cmd in (["metrics", "show"], ["plots", "show", "-o", str(repro.path / "plots_html")]):
+        out = subprocess.run([sys.executable, "-m", "dvc", *cmd], cwd=repro.path, env=repro.env, capture_output=True,
                              text=True)
         assert out.returncode == 0, out.stderr
