@@ -15,8 +15,8 @@ from typing import Mapping, Sequence
 import torch
 
 from pipeline.motion.kinematics import fk_torch
-from pipeline.motion.torch_rotations import (matrix_to_quat, quat_inv, quat_mul, quat_rotate, quat_to_matrix,
-                                             xy_to_matrix)
+from pipeline.motion.torch_rotations import (cross, matrix_to_quat, quat_inv, quat_mul, quat_rotate,
+                                             quat_to_matrix, xy_to_matrix)
 
 TERMS = ("root_pos", "root_rot", "root_vel", "root_vrt", "lpos", "lrot", "lvel", "lvrt", "cpos", "crot",
          "cvel", "cvrt", "ldvl", "ldvt", "cdvl", "cdvt", "gaze")
@@ -71,7 +71,7 @@ class CharacterState:
             "lpos": hips_pos + root_pos[:, :, None],
             "lquat": quat_mul(rq.expand(-1, -1, len(hips), -1), lquat[:, :, hips]),
             "lvel": self.root_vel[:, :, None] + quat_rotate(rq, lvel[:, :, hips])
-            + torch.linalg.cross(self.root_vrt[:, :, None].expand_as(hips_pos), hips_pos, dim=-1),
+            + cross(self.root_vrt[:, :, None], hips_pos),
             "lvrt": self.root_vrt[:, :, None] + quat_rotate(rq, lvrt[:, :, hips]),
         }
         order = torch.tensor(hips + others)
@@ -94,16 +94,8 @@ class CharacterState:
         self.cvrt = torch.einsum("jk,btkc->btjc", ancestors, rot_lvrt)
         cvrt_parent = self.cvrt[:, :, parent_idx]
         rot_lpos = quat_rotate(gq_parent, self.lpos)
-        step = quat_rotate(gq_parent, self.lvel) + torch.linalg.cross(cvrt_parent, rot_lpos, dim=-1)
+        step = quat_rotate(gq_parent, self.lvel) + cross(cvrt_parent, rot_lpos)
         self.cvel = torch.einsum("jk,btkc->btjc", ancestors, torch.where(is_root, self.lvel, step))
-
-    def split(self, n: int) -> tuple["CharacterState", "CharacterState"]:
-        """The first n sequences and the rest, as two states."""
-        first, rest = object.__new__(CharacterState), object.__new__(CharacterState)
-        for key, value in vars(self).items():
-            setattr(first, key, value[:n])
-            setattr(rest, key, value[n:])
-        return first, rest
 
     def facing(self, target: torch.Tensor) -> torch.Tensor:
         """Unit direction to the world target point, in root space (B, T, 3)."""
@@ -127,11 +119,10 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
     if ancestors is None:
         ancestors = ancestor_matrix(parents)
     ancestors = ancestors.to(pred["pose"].dtype)
-    # One pass over prediction and target stacked on the batch axis: half the per-joint FK kernels.
-    b = pred["pose"].shape[0]
-    both = CharacterState(*(torch.cat([pred[k], target[k].to(pred[k].dtype)]) for k in ("pose", "root_pos", "root_rot")),
-                          layout, parents, ancestors)
-    o, w = both.split(b)
+    keys = ("pose", "root_pos", "root_rot")
+    o = CharacterState(*(pred[k] for k in keys), layout, parents, ancestors)
+    with torch.no_grad():  # the target needs no graph: its backward would be as costly as the prediction's
+        w = CharacterState(*(target[k].to(pred[k].dtype) for k in keys), layout, parents, ancestors)
     s = slice(1, None)
     return {
         "root_pos": _l1(o.root_pos[:, s], w.root_pos[:, s]),

@@ -36,13 +36,21 @@ def quat_inv(q: torch.Tensor) -> torch.Tensor:
     return q * q.new_tensor([1.0, -1.0, -1.0, -1.0])
 
 
+def cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Cross product over the last axis (size 3), broadcasting like `*`."""
+    # Elementwise rather than torch.linalg.cross: on CPU that kernel (and its backward) is several times
+    # slower for the small trailing axis, and it was the training loss's largest single cost.
+    a0, a1, a2 = a.unbind(-1)
+    b0, b1, b2 = b.unbind(-1)
+    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim=-1)
+
+
 def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
     w = q[..., :1]
     u = q[..., 1:]
-    u, v = torch.broadcast_tensors(u, v)
-    t = 2.0 * torch.linalg.cross(u, v, dim=-1)
-    return v + w * t + torch.linalg.cross(u, t, dim=-1)
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
@@ -93,9 +101,9 @@ def quat_to_xy(q: torch.Tensor) -> torch.Tensor:
 def xy_to_matrix(xy: torch.Tensor) -> torch.Tensor:
     """Rotation matrices from the 2-axis representation: normalise x, z = x cross y, y = z cross x."""
     x = xy[..., :3] / xy[..., :3].norm(dim=-1, keepdim=True).clamp_min(_EPS)
-    z = torch.linalg.cross(x, xy[..., 3:6], dim=-1)
+    z = cross(x, xy[..., 3:6])
     z = z / z.norm(dim=-1, keepdim=True).clamp_min(_EPS)
-    y = torch.linalg.cross(z, x, dim=-1)
+    y = cross(z, x)
     return torch.stack([x, y, z], dim=-1)
 
 
