@@ -476,6 +476,7 @@ features:
   head_joint: Head
   gaze_distance: 100.0
   workers: 2
+  audio_std: per_dim
 model:
   n_joints: 75
   audio_dim: 81

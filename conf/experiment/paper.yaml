@@ -5,3 +5,5 @@ defaults:
   - override /data: zeggs
   - override /model: zeggs
   - override /train: paper
+features:
+  audio_std: pooled              # the authors' normalisation (compatible with their speech encoder)

@@ -10,3 +10,8 @@ head_joint: Head
 gaze_distance: 100.0
 # Worker processes (takes are processed in parallel).
 workers: 2
+# Audio normalisation: per_dim (each of the 81 bins by its own std) or pooled (one std over all bins, as
+# in the authors' statistics; their speech encoder expects it). Pooled, the mel bins vary by about 0.05
+# after normalisation (the energy bin dominates the pooled std): the speech input is then nearly
+# constant, and the small CPU model never learns to use it in its few hundred iterations.
+audio_std: per_dim

@@ -126,7 +126,7 @@ def _pooled_std(mean: np.ndarray, msd: np.ndarray) -> float:
 
 def compute_stats(
     anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5,
-    chunk: int = 65536,
+    chunk: int = 65536, audio_std: str = "pooled",
 ) -> dict[str, np.ndarray]:
     """Normalisation statistics over the masked frames (DESIGN.md section 2).
 
@@ -134,8 +134,11 @@ def compute_stats(
     overall mean: that is how the authors' released statistics are made (their lpos std equals the
     spread of the bone offsets themselves). Output (pose state y): per-dimension mean and std; constant
     dimensions (std below `eps`) get std 1 so that normalising them is a no-op. Audio: per-dimension
-    mean and one std over all values of all bins, as in the authors' statistics.
+    mean; with audio_std "pooled", one std over all values of all bins, as in the authors' statistics
+    (what their speech encoder was trained with), with "per_dim" each bin's own std.
     """
+    if audio_std not in ("pooled", "per_dim"):
+        raise UserError(f"features.audio_std must be pooled or per_dim, got {audio_std!r}")
     if not mask.any():
         raise UserError("no training frames to compute normalisation statistics from")
     rows = np.flatnonzero(mask)
@@ -146,7 +149,10 @@ def compute_stats(
     out_dim = output_dim(num_joints)
     out_std = np.sqrt(in_msd[:out_dim])
     a_mean, a_msd = _chunked_moments(audio, rows, chunk)
-    a_std = np.full(audio.shape[1], _pooled_std(a_mean, a_msd))
+    if audio_std == "pooled":
+        a_std = np.full(audio.shape[1], _pooled_std(a_mean, a_msd))
+    else:
+        a_std = np.sqrt(a_msd)
     return {
         "anim_input_mean": in_mean.astype(np.float32),
         "anim_input_std": np.where(in_std < eps, 1.0, in_std).astype(np.float32),
@@ -188,7 +194,7 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     speech = np.concatenate([c.audio for c in clips])
     trim = int(cfg["features"]["stats_trim"])
     stats = compute_stats(anim, speech, frame_mask(table, len(anim), trim, (table["split"] == "train").to_numpy()),
-                          num_joints)
+                          num_joints, audio_std=str(cfg["features"].get("audio_std", "pooled")))
 
     with atomic_dir(out_dir) as tmp:
         np.save(tmp / "anim.npy", anim)

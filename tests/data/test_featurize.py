@@ -14,7 +14,8 @@ from pipeline.config import compose
 from pipeline.data import featurize
 from pipeline.motion import rotations as R
 from pipeline.motion.bvh import bvh_to_local, local_to_bvh, read_bvh, write_bvh
-from pipeline.motion.features import block_slices, decode
+from pipeline.errors import UserError
+from pipeline.motion.features import block_slices, decode, input_dim
 from pipeline.motion.kinematics import fk
 from pipeline.motion.mirror import mirror
 from omegaconf import OmegaConf
@@ -119,3 +120,23 @@ def test_missing_manifest_is_a_one_line_error(tmp_path) -> None:
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "manifest" in out.stderr
     assert not (tmp_path / "data" / "processed" / "features").exists()
+
+
+@pytest.mark.parametrize("mode", ["pooled", "per_dim"])
+def test_audio_std_modes(mode: str) -> None:
+    rng = np.random.default_rng(3)
+    audio = rng.normal(0, 1, (500, 81)) * np.linspace(0.01, 0.1, 81) + np.r_[np.full(80, 0.03), 9.2]
+    anim = rng.normal(0, 1, (500, input_dim(len(NAMES)))).astype(np.float32)
+    mask = np.ones(500, bool)
+    mask[:50] = False  # statistics over the masked frames only
+    stats = featurize.compute_stats(anim, audio.astype(np.float32), mask, len(NAMES), audio_std=mode)
+    sub = audio[mask]
+    expected = np.full(81, np.sqrt(sub.var(0).mean() + sub.mean(0).var())) if mode == "pooled" else sub.std(0)
+    np.testing.assert_allclose(stats["audio_input_std"], expected, rtol=1e-4)
+    np.testing.assert_allclose(stats["audio_input_mean"], sub.mean(0), rtol=1e-5)
+
+
+def test_unknown_audio_std_mode_is_a_user_error() -> None:
+    with pytest.raises(UserError, match="audio_std"):
+        featurize.compute_stats(np.zeros((4, input_dim(len(NAMES))), np.float32),
+                                np.zeros((4, 81), np.float32), np.ones(4, bool), len(NAMES), audio_std="bins")
