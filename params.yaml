@@ -537,7 +537,7 @@ train:
       cdvt: 1.25
       gaze: 10.0
     divisor: 18.0
-    std_match: 1.0
+    std_match: 18.0
   kl:
     max_weight: 0.2
     center: 500

@@ -25,7 +25,10 @@ loss:
             lvrt: 7.0, cpos: 0.1, crot: 3.0, cvel: 0.06, cvrt: 1.25, ldvl: 7.0, ldvt: 8.0, cdvl: 0.06,
             cdvt: 1.25, gaze: 10.0}
   divisor: 18.0
-  std_match: 1.0                  # weight of the per-window std-matching term (0 disables it)
+  # Weight of the per-window std-matching term (0 disables it). It is divided by `divisor` like the
+  # other terms: 18 weighs it 1.0 on the scale of the final loss, as in DESIGN.md section 9. At 1.0 it
+  # contributed 1.4% of the loss, stayed flat in training, and sway following reached only 0.33.
+  std_match: 18.0
 kl:                               # weight = min(max_weight, logistic(growth * (iteration - center)))
   max_weight: 0.2
   center: 500
