@@ -76,6 +76,12 @@ def test_every_stage_produced_its_outputs(repro: Repro) -> None:
     assert {"style_corr_hand_height", "style_corr_sway"} <= set(metrics["heldout"])
     assert {"oration_recognized", "oration_hand_height", "oration_gt_hand_height",
             "highest_training_style_hand_height"} <= set(metrics["unseen"])
+    # The model learnt from the speech and the style example, with margins below what the default run
+    # reaches (README): another CPU's float rounding changes the numbers, not these properties.
+    held = metrics["heldout"]
+    assert held["beat_align"] > held["beat_align_mismatched_gt"] + 0.05
+    assert held["style_corr_hand_height"] > 0.8
+    assert held["style_corr_sway"] > 0.4
     assert (root / "reports/figures/style_pca.png").is_file()
     assert any((root / "reports/previews").glob("*.gif"))
     for name in ("anova.csv", "posthoc.csv", "table.md", "boxplot.png"):
