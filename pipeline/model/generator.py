@@ -102,6 +102,7 @@ class Prepared:
     w_hh: list[StepWeight]
     w_ih: list[StepWeight]  # layers 1.. (layer 0's input weight is split above)
     w_out: StepWeight
+    skip: tuple[torch.Tensor, ...] | None = None  # per-frame style skip into the output (style_skip)
 
 
 def _gru_cell(gi: torch.Tensor, h: torch.Tensor, w_hh: StepWeight, b_hh: torch.Tensor) -> torch.Tensor:
@@ -120,13 +121,18 @@ class RecurrentDecoder(nn.Module):
     """One autoregressive step of the GRU decoder (input Linear + ELU, GRU, output Linear)."""
 
     def __init__(self, pose_dim: int, speech_dim: int, style_dim: int, output_dim: int,
-                 hidden_dim: int, layers: int, zero_init_output: bool = False) -> None:
+                 hidden_dim: int, layers: int, zero_init_output: bool = False, style_skip: bool = False) -> None:
         super().__init__()
         cond_dim = pose_dim + speech_dim + style_dim
-        self.pose_dim, self.hidden_dim, self.layers = pose_dim, hidden_dim, layers
+        self.pose_dim, self.hidden_dim, self.layers, self.style_dim = pose_dim, hidden_dim, layers, style_dim
         self.inp = nn.Linear(cond_dim, hidden_dim)
         self.gru = nn.GRU(cond_dim + hidden_dim, hidden_dim, layers, batch_first=True)
         self.out = nn.Linear(hidden_dim, output_dim)
+        # style_skip (not in the paper): a linear path from the style embedding to the output. The GRU's
+        # bounded state holds the pose within what training showed; a linear path can move past it.
+        self.style_skip = nn.Linear(style_dim, output_dim, bias=False) if style_skip else None
+        if style_skip:
+            nn.init.zeros_(self.style_skip.weight)
         if zero_init_output:
             # start from the mean pose (normalised output 0) instead of random jitter around it
             nn.init.zeros_(self.out.weight)
@@ -146,9 +152,12 @@ class RecurrentDecoder(nn.Module):
             per_frame = [w.to(dtype) for w in per_frame]
         w = [StepWeight(x) for x in per_frame]
         n = self.layers
+        skip = None if self.style_skip is None else \
+            self.style_skip(cond[..., cond.shape[-1] - self.style_dim:]).float().unbind(1)
         return Prepared(inp_cond=F.linear(cond, self.inp.weight[:, p:], self.inp.bias).float().unbind(1),
                         gru_cond=F.linear(cond, w_ih0[:, h + p:], self.gru.bias_ih_l0).float().unbind(1),
-                        w_inp_pose=w[0], w_ih0_hp=w[1], w_out=w[2], w_hh=w[3:3 + n], w_ih=[None, *w[3 + n:]])
+                        w_inp_pose=w[0], w_ih0_hp=w[1], w_out=w[2], w_hh=w[3:3 + n], w_ih=[None, *w[3 + n:]],
+                        skip=skip)
 
     def step_prepared(self, pose: torch.Tensor, prep: Prepared, t: int,
                       state: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
@@ -159,7 +168,8 @@ class RecurrentDecoder(nn.Module):
         for layer in range(1, self.layers):
             gi = prep.w_ih[layer](new[-1]).float() + getattr(self.gru, f"bias_ih_l{layer}")
             new.append(_gru_cell(gi, state[layer], prep.w_hh[layer], getattr(self.gru, f"bias_hh_l{layer}")))
-        return prep.w_out(new[-1]).float() + self.out.bias, new
+        out = prep.w_out(new[-1]).float() + self.out.bias
+        return (out if prep.skip is None else out + prep.skip[t]), new
 
     def step(self, pose: torch.Tensor, cond: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """One step without precomputation: pose (B, pose_dim), cond (B, C), state (layers, B, H)."""
@@ -171,8 +181,9 @@ class GestureGenerator(nn.Module):
     """Hidden-state initialiser plus recurrent decoder (parameter container; the loop is in ZeroEGGS)."""
 
     def __init__(self, pose_input_dim: int, pose_output_dim: int, speech_dim: int, style_dim: int,
-                 hidden_dim: int, layers: int, init_hidden_dim: int, zero_init_output: bool = False) -> None:
+                 hidden_dim: int, layers: int, init_hidden_dim: int, zero_init_output: bool = False,
+                 style_skip: bool = False) -> None:
         super().__init__()
         self.initializer = HiddenStateInitializer(pose_input_dim, style_dim, init_hidden_dim, hidden_dim, layers)
         self.decoder = RecurrentDecoder(pose_input_dim, speech_dim, style_dim, pose_output_dim, hidden_dim, layers,
-                                        zero_init_output)
+                                        zero_init_output, style_skip)

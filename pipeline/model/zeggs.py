@@ -96,7 +96,8 @@ class ZeroEGGS(nn.Module):
                                           style.get("kernel_size", 3))
         self.generator = GestureGenerator(self.layout.input_dim, self.layout.output_dim, speech["output_dim"],
                                           style["embedding_dim"], generator["hidden_dim"], generator["layers"],
-                                          generator["init_hidden_dim"], bool(generator.get("zero_init_output", False)))
+                                          generator["init_hidden_dim"], bool(generator.get("zero_init_output", False)),
+                                          bool(generator.get("style_skip", False)))
         for key, dim in zip(STAT_KEYS, (self.layout.input_dim,) * 2 + (self.layout.output_dim,) * 2 + (audio_dim,) * 2):
             init = torch.ones(dim) if key.endswith("std") else torch.zeros(dim)
             self.register_buffer(key, init)

@@ -10,11 +10,13 @@ from pipeline.model.zeggs import build_model
 from conftest import TINY
 
 
-def _model(layers: int, joints: int = 6):
+def _model(layers: int, joints: int = 6, style_skip: bool = False):
     torch.manual_seed(layers)
-    cfg = {**TINY, "generator": {**TINY["generator"], "layers": layers}}
+    cfg = {**TINY, "generator": {**TINY["generator"], "layers": layers, "style_skip": style_skip}}
     m = build_model(cfg, n_joints=joints, audio_dim=81).eval()
     with torch.no_grad():  # non-trivial statistics, including constant output dims (std 0)
+        if style_skip:
+            m.generator.decoder.style_skip.weight.normal_(0.0, 0.3)
         m.anim_input_mean.normal_()
         m.anim_input_std.uniform_(0.5, 2.0)
         m.anim_output_mean.normal_()
@@ -33,9 +35,11 @@ def _inputs(m, batch: int, frames: int, per_frame_style: bool):
             torch.tensor([[0.0, 0.0, 100.0]]).repeat(batch, 1))
 
 
-@pytest.mark.parametrize("layers,per_frame,chunk", [(1, False, 64), (2, True, 37), (2, False, 1000)])
-def test_fused_loop_matches_unroll(layers, per_frame, chunk) -> None:
-    m = _model(layers)
+@pytest.mark.parametrize("layers,per_frame,chunk,skip", [(1, False, 64, False), (2, True, 37, False),
+                                                        (2, False, 1000, False), (1, True, 37, True),
+                                                        (2, False, 64, True)])
+def test_fused_loop_matches_unroll(layers, per_frame, chunk, skip) -> None:
+    m = _model(layers, style_skip=skip)
     audio, style, pose, rpos, rrot, gaze = _inputs(m, 3, 150, per_frame)
     with torch.no_grad():
         ref = m.unroll(m.encode_speech(audio), style, pose, rpos, rrot, gaze)
