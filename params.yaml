@@ -497,6 +497,7 @@ model:
     layers: 1
     init_hidden_dim: 192
     zero_init_output: true
+    style_skip: true
 train:
   features_dir: data/processed/features
   out_dir: models

@@ -19,3 +19,7 @@ generator:
   layers: 1
   init_hidden_dim: 192
   zero_init_output: true   # output layer starts at zero: the first predictions are the mean pose
+  # Not in the paper: a linear path from the style embedding to the output. Without it the unseen style
+  # (Oration) got the hand height of the highest training style at most (125 cm against 127.5), although
+  # its embedding reads out higher (136.5 cm); with it, 130.8 cm (a 600-iteration no_oration run).
+  style_skip: true

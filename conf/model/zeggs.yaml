@@ -19,4 +19,5 @@ generator:
   hidden_dim: 1024     # GRU state
   layers: 2
   init_hidden_dim: 1024  # hidden-state initialiser
+  style_skip: false    # the paper's decoder (see conf/model/tiny.yaml)
   zero_init_output: false   # PyTorch default init, as the authors
