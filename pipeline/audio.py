@@ -33,6 +33,17 @@ _BS1770_BLOCK_S = 0.4
 _ABSOLUTE_GATE_LUFS = -70.0
 
 
+def warm_librosa() -> None:
+    """Import librosa's numba-compiled modules in this process, before any worker process starts."""
+    # librosa compiles its guvectorize'd kernels at import and caches them on disk (numba cache=True).
+    # Processes that compile on a cold cache at the same time can leave a cache that later segfaults when
+    # loaded (seen in librosa.util.peak_pick after the features stage's two workers started together).
+    import librosa.core  # noqa: F401
+    import librosa.feature  # noqa: F401
+    import librosa.onset  # noqa: F401
+    import librosa.util  # noqa: F401
+
+
 def _cfg(cfg: Mapping[str, Any] | Any, key: str) -> Any:
     """Read one audio config key (DictConfig or dict), naming the key when it is missing."""
     try:

@@ -7,6 +7,12 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.audio import warm_librosa
+
+# Loaded by pytest's main process before xdist starts its workers: librosa's numba cache is written once,
+# not by two workers at the same time (which can leave a cache that segfaults when loaded).
+warm_librosa()
+
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = Path(os.environ.get("ZEGGS_SHARED", ROOT.parent / "shared"))
 

@@ -178,6 +178,7 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
             clips.extend(_worker(job))
             bar.update()
     else:
+        audio_mod.warm_librosa()  # one process fills numba's cache; the workers only read it
         with mp.get_context("spawn").Pool(workers) as pool:
             for result in pool.imap(_worker, jobs):
                 clips.extend(result)
