@@ -195,7 +195,7 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     speech = np.concatenate([c.audio for c in clips])
     trim = int(cfg["features"]["stats_trim"])
     stats = compute_stats(anim, speech, frame_mask(table, len(anim), trim, (table["split"] == "train").to_numpy()),
-                          num_joints, audio_std=str(cfg["features"].get("audio_std", "pooled")))
+                          num_joints, audio_std=str(cfg["features"]["audio_std"]))
 
     with atomic_dir(out_dir) as tmp:
         np.save(tmp / "anim.npy", anim)
