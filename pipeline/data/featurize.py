@@ -104,6 +104,9 @@ def frame_mask(clips: pd.DataFrame, total: int, trim: int, keep: np.ndarray) -> 
     return mask
 
 
+AUDIO_STD_MODES = ("pooled", "per_dim")
+
+
 def _chunked_moments(x: np.ndarray, rows: np.ndarray, chunk: int) -> tuple[np.ndarray, np.ndarray]:
     """Per-dimension mean and mean squared deviation over `rows`, two passes in float64 chunks.
 
@@ -124,6 +127,12 @@ def _pooled_std(mean: np.ndarray, msd: np.ndarray) -> float:
     return float(np.sqrt(np.mean(msd) + np.var(mean)))
 
 
+def _check_audio_std(mode: str) -> None:
+    """UserError unless `mode` is an audio normalisation compute_stats knows."""
+    if mode not in AUDIO_STD_MODES:
+        raise UserError(f"features.audio_std must be {' or '.join(AUDIO_STD_MODES)}, got {mode!r}")
+
+
 def compute_stats(
     anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5,
     chunk: int = 65536, audio_std: str = "pooled",
@@ -137,8 +146,7 @@ def compute_stats(
     mean; with audio_std "pooled", one std over all values of all bins, as in the authors' statistics
     (what their speech encoder was trained with), with "per_dim" each bin's own std.
     """
-    if audio_std not in ("pooled", "per_dim"):
-        raise UserError(f"features.audio_std must be pooled or per_dim, got {audio_std!r}")
+    _check_audio_std(audio_std)
     if not mask.any():
         raise UserError("no training frames to compute normalisation statistics from")
     rows = np.flatnonzero(mask)
@@ -167,6 +175,8 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     """Run the whole stage; returns the clip table."""
     if not manifest_path.exists():
         raise UserError("manifest not found (run the ingest stage first)", manifest_path)
+    audio_std = str(cfg["features"]["audio_std"])
+    _check_audio_std(audio_std)  # before minutes of extraction, not after
     manifest = pd.read_csv(manifest_path)
     rows = manifest.to_dict("records")
     workers = max(1, min(int(cfg["features"]["workers"]), len(rows)))
@@ -195,7 +205,7 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     speech = np.concatenate([c.audio for c in clips])
     trim = int(cfg["features"]["stats_trim"])
     stats = compute_stats(anim, speech, frame_mask(table, len(anim), trim, (table["split"] == "train").to_numpy()),
-                          num_joints, audio_std=str(cfg["features"]["audio_std"]))
+                          num_joints, audio_std=audio_std)
 
     with atomic_dir(out_dir) as tmp:
         np.save(tmp / "anim.npy", anim)

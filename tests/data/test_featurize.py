@@ -140,3 +140,16 @@ def test_unknown_audio_std_mode_is_a_user_error() -> None:
     with pytest.raises(UserError, match="audio_std"):
         featurize.compute_stats(np.zeros((4, input_dim(len(NAMES))), np.float32),
                                 np.zeros((4, 81), np.float32), np.ones(4, bool), len(NAMES), audio_std="bins")
+
+
+def test_unknown_audio_std_is_refused_before_any_work(corpus, monkeypatch) -> None:
+    cfg, manifest, out = corpus
+    cfg["features"]["audio_std"] = "bins"
+
+    def no_extraction(job):
+        raise AssertionError("a take was extracted before the config was checked")
+
+    monkeypatch.setattr(featurize, "_worker", no_extraction)
+    with pytest.raises(UserError, match="features.audio_std must be pooled or per_dim, got 'bins'"):
+        featurize.build(cfg, manifest, out)
+    assert not out.exists()
