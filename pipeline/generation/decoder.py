@@ -137,11 +137,12 @@ class FusedDecoder:
         self.in_mean, self.in_std = in_mean.to(f32), in_std.to(f32)
         # The optional style skip adds W_s e_t to frame t's normalised output: a per-frame term in the folded
         # pose input of frame t + 1, in the root velocities and in the decoded pose.
-        self.skip = None
-        if dec.style_skip is not None:
+        self.skip = dec.style_skip is not None
+        if self.skip:
             w_s = dec.style_skip.weight.to(d)
-            self.skip = (w_pose[:, :Y] @ (scale[:, None] * w_s)).to(f32), (out_std[:6, None] * w_s[:6]).to(f32), \
-                (out_std[:, None] * w_s).to(f32)
+            self.skip_fold = (w_pose[:, :Y] @ (scale[:, None] * w_s)).to(f32)  # (4H, D_e) into the next input
+            self.skip_root = (out_std[:6, None] * w_s[:6]).to(f32)             # (6, D_e) raw root velocities
+            self.skip_out = (out_std[:, None] * w_s).to(f32)                   # (Y, D_e) raw pose
 
     @torch.inference_mode()
     def run(self, audio: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor, root_pos: torch.Tensor,
@@ -184,13 +185,13 @@ class FusedDecoder:
             cond = torch.cat([speech, style[:, start:stop].to(f32)], -1)
             pre_cond = self.cond(cond.reshape(-1, cond.shape[-1])).reshape(batch, stop - start, H4)
             pre_cond = pre_cond.transpose(0, 1).contiguous()  # (chunk, B, 4H)
-            if self.skip is not None:  # frame i's input sees the skip of frame i - 1's output
+            if self.skip:  # frame i's input sees the skip of frame i - 1's output
                 prev = style[:, torch.clamp(torch.arange(start, stop) - 1, min=0)].to(f32).transpose(0, 1)
-                add = prev @ self.skip[0].T
+                add = prev @ self.skip_fold.T
                 if start <= 1 < stop:
                     add[1 - start] = 0.0  # frame 1 follows the given first pose, not an output
                 pre_cond += add
-                root_skip = (prev @ self.skip[1].T).numpy()
+                root_skip = (prev @ self.skip_root.T).numpy()
             threads = torch.get_num_threads()
             if self.loop_threads is not None:
                 torch.set_num_threads(min(threads, int(self.loop_threads)))
@@ -201,7 +202,7 @@ class FusedDecoder:
                     pre = torch.addmm(pre_cond[i - start], pose_in0, self.w_pose.T)
                 else:
                     vel = self.root(hs[-1]).numpy()  # numpy views and float32 products: no torch conversion ops
-                    if self.skip is not None:
+                    if self.skip:
                         vel = vel + root_skip[i - start]
                     rpos, yaw = _root_step(rpos, yaw, vel, dt)
                     rpos_seq[i - 1], yaw_seq[i - 1] = rpos, yaw
@@ -220,8 +221,8 @@ class FusedDecoder:
             if stop > lo:
                 flat = tops[lo - start: stop - start].transpose(0, 1).reshape(-1, H)
                 poses[:, lo:stop] = self.out(flat).reshape(batch, stop - lo, Y)
-                if self.skip is not None:
-                    poses[:, lo:stop] += style[:, lo:stop].to(f32) @ self.skip[2].T
+                if self.skip:
+                    poses[:, lo:stop] += style[:, lo:stop].to(f32) @ self.skip_out.T
         if frames > 1:
             last = poses[:, -1].double().numpy()
             rpos, yaw = _root_step(rpos, yaw, last[:, :6], dt)
