@@ -28,18 +28,14 @@ log = logging.getLogger(__name__)
 
 def window_embeddings(gen: Any, anim: np.ndarray, clips: pd.DataFrame, window: int) -> tuple[np.ndarray, list[str]]:
     """Posterior means (N, D) of non-overlapping `window`-frame clips of every un-mirrored, un-resampled take."""
-    from pipeline.generation.style import encode_examples
+    from pipeline.generation.style import clip_windows, encode_examples
 
     keep = clips
     if "mirror" in clips:
         keep = keep[~keep["mirror"].astype(str).str.lower().isin(["true", "1"])]
     if "speed" in clips:
         keep = keep[np.isclose(keep["speed"].astype(float), 1.0)]
-    windows, labels = [], []
-    for style, start, stop in keep[["style", "start", "stop"]].itertuples(index=False):
-        for lo in range(int(start), int(stop) - window + 1, window):
-            windows.append(np.array(anim[lo: lo + window], dtype=np.float32))
-            labels.append(str(style))
+    windows, labels = clip_windows(anim, keep, window)
     if len(windows) < 3:
         raise UserError(f"only {len(windows)} style windows of {window} frames: too few for a PCA")
     mu, _ = encode_examples(gen.model, windows)

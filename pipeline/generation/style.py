@@ -247,18 +247,24 @@ def load_labels(path: str | Path) -> LabelTable:
         raise UserError(f"cannot read style-label table ({err})", path) from None
 
 
+def clip_windows(anim: np.ndarray, clips, window: int) -> tuple[list[np.ndarray], list[str]]:
+    """Non-overlapping `window`-frame slices of `anim` (float32) over the rows of `clips` (style, start,
+    stop), each with its row's style."""
+    windows, labels = [], []
+    for style, start, stop in clips[["style", "start", "stop"]].itertuples(index=False):
+        for lo in range(int(start), int(stop) - window + 1, window):
+            windows.append(np.asarray(anim[lo: lo + window], dtype=np.float32))
+            labels.append(str(style))
+    return windows, labels
+
+
 def build_label_table(model: ZeroEGGS, anim: np.ndarray, clips, window: int, batch: int = 32) -> LabelTable:
     """Encode every training clip in windows of `window` frames; average each style's posteriors.
 
     `clips` is the features stage's clips.csv table (columns style, start, stop, split); only the
     `train` split is used, so a label means what the model saw in training.
     """
-    train = clips[clips["split"] == "train"]
-    windows, labels = [], []
-    for style, start, stop in train[["style", "start", "stop"]].itertuples(index=False):
-        for lo in range(int(start), int(stop) - window + 1, window):
-            windows.append(anim[lo: lo + window])
-            labels.append(str(style))
+    windows, labels = clip_windows(anim, clips[clips["split"] == "train"], window)
     if not windows:
         raise UserError(f"no training clip is {window} frames long: cannot build style labels")
     mu, logvar = encode_examples(model, windows, batch)
