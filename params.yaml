@@ -539,6 +539,7 @@ train:
       gaze: 10.0
     divisor: 18.0
     std_match: 18.0
+    std_match_reduce: blocks
   kl:
     max_weight: 0.2
     center: 500

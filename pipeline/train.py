@@ -30,8 +30,8 @@ from pipeline.config import load_params
 from pipeline.data.windows import Batch, FeatureStore, WindowSampler, load_features, select_clips
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
-from pipeline.model.losses import (TERMS, ancestor_matrix, kl_divergence, kl_weight, reconstruction_terms,
-                                   std_match, total_loss)
+from pipeline.model.losses import (OUTPUT_BLOCKS, STD_MATCH_REDUCE, TERMS, ancestor_matrix, kl_divergence,
+                                   kl_weight, reconstruction_terms, std_match, total_loss)
 from pipeline.model.zeggs import ZeroEGGS, build_model, root_trajectory
 
 log = logging.getLogger(__name__)
@@ -89,8 +89,13 @@ class LossFn:
         self.weights = dict(tcfg["loss"]["weights"])
         self.divisor = float(tcfg["loss"]["divisor"])
         self.std_w = float(tcfg["loss"]["std_match"])
+        reduce = tcfg["loss"]["std_match_reduce"]
+        if reduce not in STD_MATCH_REDUCE:
+            raise UserError(f"train.loss.std_match_reduce must be one of {', '.join(STD_MATCH_REDUCE)}, got {reduce!r}")
         self.kl_cfg = tcfg["kl"]
         self.layout, self.parents, self.dt = model.layout, list(parents), model.dt
+        # The output's blocks (gaze is an input only).
+        self.std_blocks = ([getattr(self.layout, k) for k in OUTPUT_BLOCKS] if reduce == "blocks" else None)
         self.ancestors = ancestor_matrix(self.parents)
         self.model = model
 
@@ -105,7 +110,7 @@ class LossFn:
         kl_w = kl_weight(iteration, float(self.kl_cfg["max_weight"]), float(self.kl_cfg["center"]),
                          float(self.kl_cfg["growth"]))
         sm = std_match(pred["pose"], target["pose"], self.model.anim_output_mean,
-                       self.model.anim_output_std) if self.std_w else None
+                       self.model.anim_output_std, self.std_blocks) if self.std_w else None
         loss = total_loss(terms, self.weights, self.divisor, kl, kl_w, sm, self.std_w)
         parts = {k: float(self.weights[k]) * v.item() / self.divisor for k, v in terms.items()}
         parts.update(kl=kl.item(), kl_weight=kl_w, std_match=0.0 if sm is None else sm.item(), loss=loss.item())

@@ -61,6 +61,14 @@ def test_no_oration_drops_the_unseen_style(features, tmp_path):
         train(_cfg(features, "train.iters=2"), "nonsense", tmp_path / "x")
 
 
+def test_std_match_by_blocks_trains_and_a_bad_reduction_is_refused(features, tmp_path):
+    metrics = train(_cfg(features, "train.iters=4", "train.loss.std_match_reduce=blocks"), "all", tmp_path / "b")
+    assert metrics["final_loss"] > 0
+    with pytest.raises(UserError, match="std_match_reduce must be one of dims, blocks"):
+        train(_cfg(features, "train.iters=1", "train.loss.std_match_reduce=joints"), "all", tmp_path / "bad")
+    assert not (tmp_path / "bad").exists()
+
+
 def test_resume_equals_an_uninterrupted_run(features, tmp_path):
     straight = tmp_path / "straight"
     train(_cfg(features, "train.iters=6", "train.checkpoint_every=2"), "all", straight)

@@ -29,6 +29,10 @@ loss:
   # other terms: 18 weighs it 1.0 on the scale of the final loss, as in DESIGN.md section 9. At 1.0 it
   # contributed 1.4% of the loss, stayed flat in training, and sway following reached only 0.33.
   std_match: 18.0
+  # How the std term averages its per-dim errors: dims (all 1131 dims alike) or blocks (within each pose block,
+  # then over the six blocks, so the 3 root-velocity dims that carry body sway weigh as much as 225 joint ones).
+  # Averaged over all dims, the root velocity was 3/1131 of the term and sway following stayed at 0.65-0.69.
+  std_match_reduce: blocks
 kl:                               # weight = min(max_weight, logistic(growth * (iteration - center)))
   max_weight: 0.2
   center: 500

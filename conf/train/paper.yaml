@@ -24,6 +24,7 @@ loss:
             cdvt: 1.25, gaze: 10.0}
   divisor: 18.0
   std_match: 0.0                  # not in the paper
+  std_match_reduce: dims
 kl:
   max_weight: 0.2
   center: 7500

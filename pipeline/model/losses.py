@@ -14,6 +14,7 @@ from typing import Mapping, Sequence
 
 import torch
 
+from pipeline.motion.features import BLOCKS
 from pipeline.motion.kinematics import fk_torch
 from pipeline.motion.torch_rotations import (cross, matrix_to_quat, quat_inv, quat_mul, quat_rotate,
                                              quat_to_matrix, xy_to_matrix)
@@ -145,14 +146,23 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
     }
 
 
+STD_MATCH_REDUCE = ("dims", "blocks")
+OUTPUT_BLOCKS = tuple(b for b in BLOCKS if b != "gaze")  # the pose state's blocks (gaze is an input only)
+
+
 def std_match(pred_pose: torch.Tensor, target_pose: torch.Tensor, out_mean: torch.Tensor,
-              out_std: torch.Tensor) -> torch.Tensor:
+              out_std: torch.Tensor, blocks: Sequence[slice] | None = None) -> torch.Tensor:
     """L1 between per-window standard deviations over time of the normalised pose dims (frames 1..T-1).
 
-    Counters L1's pull of random-phase oscillations (sway) toward their mean.
+    Counters L1's pull of random-phase oscillations (sway) toward their mean. With `blocks`, the error is
+    averaged within each block of dims and then over the blocks, so that a 3-dim block (root velocity)
+    weighs as much as a 225-dim one; without, over all dims.
     """
     norm = lambda y: (y[:, 1:] - out_mean) / out_std  # noqa: E731
-    return _l1(norm(pred_pose).std(dim=1), norm(target_pose).std(dim=1))
+    err = (norm(pred_pose).std(dim=1) - norm(target_pose).std(dim=1)).abs().mean(dim=0)
+    if blocks is None:
+        return err.mean()
+    return torch.stack([err[sl].mean() for sl in blocks]).mean()
 
 
 def total_loss(terms: Mapping[str, torch.Tensor], weights: Mapping[str, float], divisor: float,

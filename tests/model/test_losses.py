@@ -69,3 +69,16 @@ def test_std_match_sees_a_flattened_oscillation():
     mean, std = torch.zeros(4), torch.ones(4)
     assert std_match(target, target, mean, std).item() == 0
     assert std_match(flat, target, mean, std).item() > 0.6
+
+
+def test_std_match_by_blocks_weighs_a_small_block_like_a_large_one():
+    # 3 "root" dims and 97 "joint" dims oscillate; the prediction flattens only the root dims.
+    t = torch.linspace(0, 6, 100)
+    target = torch.sin(3 * t)[None, :, None].expand(2, 100, 100)
+    pred = target.clone()
+    pred[..., :3] = 0.0
+    mean, std = torch.zeros(100), torch.ones(100)
+    per_dim = target[:, 1:, 0].std(dim=1).mean().item()
+    blocks = [slice(0, 3), slice(3, 100)]
+    assert math.isclose(std_match(pred, target, mean, std).item(), 0.03 * per_dim, rel_tol=1e-5)
+    assert math.isclose(std_match(pred, target, mean, std, blocks).item(), 0.5 * per_dim, rel_tol=1e-5)
