@@ -567,6 +567,7 @@ generate:
   seed: 1234
   samples: 1
   first_pose: example
+  blend_in_seconds: 0.3
   pca:
     component: null
     amount: 0.0

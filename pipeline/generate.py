@@ -38,6 +38,7 @@ from pipeline import audio as audio_mod
 from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.generation.checkpoint import load_checkpoint
+from pipeline.generation.blend_in import blend_in
 from pipeline.generation.decoder import PRECISIONS, FusedDecoder
 from pipeline.generation.style import (LABELS_FILE, PCA, LabelTable, Posterior, StyleExample, blend,
                                        encode_examples, fit_pca, load_example, load_labels, read_motion,
@@ -53,7 +54,7 @@ log = logging.getLogger(__name__)
 class Result:
     """One generated take: pose-state track, world root track, local joint transforms and its style."""
 
-    pose: np.ndarray          # (T, 15J+6) raw pose state y
+    pose: np.ndarray          # (T, 15J+6) raw pose state y (the network's output, before the blend-in)
     root_pos: np.ndarray      # (T, 3) character root, starting at the origin
     root_rot: np.ndarray      # (T, 4) starting at identity (facing +z)
     quats: np.ndarray         # (T, J, 4) local joint rotations (BVH order)
@@ -291,9 +292,13 @@ class Generator:
                         np.broadcast_to(pose0, (samples, len(pose0))))
         template = next((p.example.bvh for p in posteriors if p.example is not None), None)
         results = []
+        blend = int(round(float(g.blend_in_seconds) * self.fps))
+        if blend < 0:
+            raise UserError(f"generate.blend_in_seconds must be 0 or more, got {g.blend_in_seconds}")
         for k, (out, track) in enumerate(zip(outs, tracks)):
             quats, positions = decode(out["pose"], self.skeleton.num_joints, out["root_pos"].astype(np.float64),
                                       out["root_rot"].astype(np.float64), self.hips)
+            quats, positions = blend_in(quats, positions, blend)
             results.append(Result(out["pose"], out["root_pos"], out["root_rot"], quats, positions, track, seed + k,
                                   template))
         log.info("generated %d x %d frames (%s)", samples, n_frames, ", ".join(p.source for p in posteriors))

@@ -13,6 +13,7 @@ temperature: 1.0       # scale on the style posterior's sigma: 0 = its mean, lar
 seed: 1234
 samples: 1             # sample k uses seed + k; with more than one, `_k` is added to the file names
 first_pose: example    # example (the first style clip's first frame) | mean (training mean pose) | a BVH path
+blend_in_seconds: 0.3  # fade out the jump from the first pose to the first generated frame over this (0: off)
 pca:
   component: null      # principal component k (0-based) of the style embeddings to move along
   amount: 0.0          # by this many standard deviations
