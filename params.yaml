@@ -614,6 +614,7 @@ evaluate:
     frame_components: 16
   kinetic_segment_s: 2.0
   hist_bins: 50
+  hist_upper_percentile: 99.5
   beat:
     sigma: 3.0
     smooth: 5.0

@@ -280,10 +280,11 @@ def foot_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> n
 # Hellinger distance between histograms
 # ----------------------------------------------------------------------------------------------------------
 
-def shared_edges(a: np.ndarray, b: np.ndarray, n_bins: int = 50) -> np.ndarray:
-    """Bin edges (n_bins + 1,) spanning both samples' combined range."""
+def shared_edges(a: np.ndarray, b: np.ndarray, n_bins: int = 50, upper_percentile: float = 100.0) -> np.ndarray:
+    """Bin edges (n_bins + 1,) from both samples' minimum to the larger of their `upper_percentile`-th
+    percentiles (100: their maximum)."""
     lo = min(np.min(a), np.min(b))
-    hi = max(np.max(a), np.max(b))
+    hi = max(np.percentile(a, upper_percentile), np.percentile(b, upper_percentile))
     if hi <= lo:
         hi = lo + 1.0
     return np.linspace(lo, hi, n_bins + 1)
@@ -298,28 +299,36 @@ def hellinger(p: np.ndarray, q: np.ndarray) -> float:
     return float(min(1.0, np.linalg.norm(np.sqrt(p) - np.sqrt(q)) / np.sqrt(2.0)))
 
 
-def hellinger_samples(a: np.ndarray, b: np.ndarray, n_bins: int = 50) -> float:
-    """Hellinger distance between the histograms of two samples on shared bins."""
+def hellinger_samples(a: np.ndarray, b: np.ndarray, n_bins: int = 50, upper_percentile: float = 100.0) -> float:
+    """Hellinger distance between the histograms of two samples on shared bins.
+
+    Below 100, `upper_percentile` ends the bins at that percentile and counts larger values in the last bin:
+    with bins up to the maximum, one outlier frame (a pop of 36 cm in one frame) put nearly every value of
+    both samples in the first bin and the distance near 0.
+    """
     a, b = np.ravel(a), np.ravel(b)
-    edges = shared_edges(a, b, n_bins)
+    edges = shared_edges(a, b, n_bins, upper_percentile)
+    a, b = np.minimum(a, edges[-1]), np.minimum(b, edges[-1])
     return hellinger(np.histogram(a, edges)[0], np.histogram(b, edges)[0])
 
 
 def hellinger_by_part(generated: np.ndarray, reference: np.ndarray, parts: Mapping[str, np.ndarray],
-                      n_bins: int = 50) -> dict[str, float]:
+                      n_bins: int = 50, upper_percentile: float = 100.0) -> dict[str, float]:
     """Hellinger distance per body part between per-joint values (F1, J) and (F2, J), pooled over the part's joints."""
-    return {p: hellinger_samples(generated[:, idx], reference[:, idx], n_bins) for p, idx in parts.items()}
+    return {p: hellinger_samples(generated[:, idx], reference[:, idx], n_bins, upper_percentile)
+            for p, idx in parts.items()}
 
 
 def hellinger_motion(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], names: Sequence[str],
-                     dt: float, parents: Sequence[int] | None = None, n_bins: int = 50) -> dict[str, dict[str, float]]:
+                     dt: float, parents: Sequence[int] | None = None, n_bins: int = 50,
+                     upper_percentile: float = 100.0) -> dict[str, dict[str, float]]:
     """Hellinger distances of joint speed and acceleration histograms per body part, clips (F, J, 3) pooled."""
     parts = body_parts(names, parents)
     out = {}
     for key, fn in (("speed", joint_speed), ("accel", joint_accel)):
         gen = np.concatenate([fn(p, dt) for p in generated], axis=0)
         ref = np.concatenate([fn(p, dt) for p in reference], axis=0)
-        out[key] = hellinger_by_part(gen, ref, parts, n_bins)
+        out[key] = hellinger_by_part(gen, ref, parts, n_bins, upper_percentile)
     return out
 
 

@@ -194,6 +194,20 @@ def test_hellinger_samples_shared_bins() -> None:
     assert M.hellinger_samples(np.full(10, 3.0), np.full(10, 3.0)) == pytest.approx(0.0, abs=1e-12)
 
 
+def test_hellinger_bins_ending_at_a_percentile_survive_one_outlier() -> None:
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(5.0, 1.0, 20000), rng.normal(7.0, 1.0, 20000)
+    clean = M.hellinger_samples(a, b, n_bins=50, upper_percentile=99.5)
+    assert 0.6 < clean < 0.8
+    popped = np.append(a, 1.0e4)  # one frame of a pop
+    assert M.hellinger_samples(popped, b, n_bins=50) < 0.2  # bins up to the maximum: nearly all in bin 0
+    assert M.hellinger_samples(popped, b, n_bins=50, upper_percentile=99.5) == pytest.approx(clean, abs=0.01)
+    # values above the last edge count in the last bin: 0.4% of b moved far out still shows
+    far = b.copy()
+    far[:80] = 1.0e4
+    assert M.hellinger_samples(far, b, n_bins=50, upper_percentile=99.5) > 0.02  # dropped, they gave 0.001
+
+
 def test_hellinger_by_part() -> None:
     rng = np.random.default_rng(7)
     ref = rng.uniform(0, 1, (1000, 4))

@@ -12,6 +12,7 @@ fd:
   frame_components: 16           # per-frame PCA components of the reference (plus the residual norm)
 kinetic_segment_s: 2.0           # FID_k descriptors per segment of this length (more samples than per clip)
 hist_bins: 50                    # Hellinger histograms
+hist_upper_percentile: 99.5      # histogram bins end here (larger values count in the last bin): robust to a pop
 beat:
   sigma: 3.0                     # frames (Li et al. 2021)
   smooth: 5.0                    # Gaussian smoothing of upper-body speed before finding minima, frames

@@ -65,13 +65,13 @@ def fd_kinetic(gen: Sequence[Motion], ref: Sequence[Motion], segment: int) -> fl
 
 
 def hellinger(gen: Sequence[Motion], ref: Sequence[Motion], fn: Callable[[np.ndarray, float], np.ndarray],
-              bins: int) -> dict[str, float]:
+              bins: int, upper_percentile: float = 100.0) -> dict[str, float]:
     """Hellinger distance per body part between per-joint speed or acceleration histograms."""
     first = ref[0]
     parts = M.body_parts(first.names, first.parents)
     a = np.concatenate([fn(g.local, g.dt) for g in gen])
     b = np.concatenate([fn(r.local, r.dt) for r in ref])
-    return M.hellinger_by_part(a, b, parts, bins)
+    return M.hellinger_by_part(a, b, parts, bins, upper_percentile)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -179,7 +179,7 @@ def set_metrics(gen: Sequence[Motion], ref: Sequence[Motion], onsets: Onsets, me
     takes of the same styles; default: the halves of `ref`)."""
     fps = 1.0 / ref[0].dt
     seg = max(4, int(round(float(cfg["kinetic_segment_s"]) * fps)))
-    bins = int(cfg["hist_bins"])
+    bins, top = int(cfg["hist_bins"]), float(cfg["hist_upper_percentile"])
     ref_a, ref_b = (list(others), list(ref)) if others else halves(ref)
     out: dict[str, Any] = {"n_clips": len(gen), "n_gt_clips": len(ref), "n_gt_reference_clips": len(others or [])}
     out["fd_raw"] = fd_raw(gen, ref, mean, std, cfg["fd"])
@@ -187,8 +187,8 @@ def set_metrics(gen: Sequence[Motion], ref: Sequence[Motion], onsets: Onsets, me
     out["fd_kinetic"] = fd_kinetic(gen, ref, seg)
     out["fd_kinetic_gt"] = fd_kinetic(ref_a, ref_b, seg)
     for name, fn in (("speed", M.joint_speed), ("accel", M.joint_accel)):
-        parts = hellinger(gen, ref, fn, bins)
-        parts_gt = hellinger(ref_a, ref_b, fn, bins)
+        parts = hellinger(gen, ref, fn, bins, top)
+        parts_gt = hellinger(ref_a, ref_b, fn, bins, top)
         out[f"hellinger_{name}"] = float(np.mean(list(parts.values())))
         out[f"hellinger_{name}_gt"] = float(np.mean(list(parts_gt.values())))
         out[f"hellinger_{name}_by_part"] = parts
