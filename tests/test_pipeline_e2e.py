@@ -82,7 +82,7 @@ def test_every_stage_produced_its_outputs(repro: Repro) -> None:
     assert held["beat_align"] > held["beat_align_mismatched_gt"] + 0.05
     assert held["style_corr_hand_height"] > 0.8
     assert held["style_corr_sway"] > 0.6
-    # Oration clears the highest training style by 1.3 cm in the README run, less than rounding can move
+    # Oration clears the highest training style by 1.1 cm in the README run, less than rounding can move
     # it; the unseen style must still land at the top of the training range, far above the corpus mean.
     unseen = metrics["unseen"]
     assert unseen["oration_hand_height"] > unseen["highest_training_style_hand_height"] - 5.0
