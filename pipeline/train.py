@@ -94,8 +94,7 @@ class LossFn:
             raise UserError(f"train.loss.std_match_reduce must be one of {', '.join(STD_MATCH_REDUCE)}, got {reduce!r}")
         self.kl_cfg = tcfg["kl"]
         self.layout, self.parents, self.dt = model.layout, list(parents), model.dt
-        # The output's blocks (gaze is an input only).
-        self.std_blocks = ([getattr(self.layout, k) for k in OUTPUT_BLOCKS] if reduce == "blocks" else None)
+        self.std_blocks = [getattr(self.layout, k) for k in OUTPUT_BLOCKS] if reduce == "blocks" else None
         self.ancestors = ancestor_matrix(self.parents)
         self.model = model
 
