@@ -266,6 +266,9 @@ class Generator:
         samples = int(g.samples if samples is None else samples)
         if samples < 1:
             raise UserError(f"samples must be at least 1, got {samples}")
+        blend = int(round(float(g.blend_in_seconds) * self.fps))
+        if blend < 0:
+            raise UserError(f"generate.blend_in_seconds must be 0 or more, got {g.blend_in_seconds}")
         items = style if isinstance(style, (list, tuple)) else [style]
         if not items or any(i is None for i in items):
             raise UserError("no style given (style=clip.bvh, an embedding .npy or a label)")
@@ -292,9 +295,6 @@ class Generator:
                         np.broadcast_to(pose0, (samples, len(pose0))))
         template = next((p.example.bvh for p in posteriors if p.example is not None), None)
         results = []
-        blend = int(round(float(g.blend_in_seconds) * self.fps))
-        if blend < 0:
-            raise UserError(f"generate.blend_in_seconds must be 0 or more, got {g.blend_in_seconds}")
         for k, (out, track) in enumerate(zip(outs, tracks)):
             quats, positions = decode(out["pose"], self.skeleton.num_joints, out["root_pos"].astype(np.float64),
                                       out["root_rot"].astype(np.float64), self.hips)
