@@ -9,7 +9,8 @@ from omegaconf import DictConfig, OmegaConf
 from pipeline.errors import UserError
 
 ROOT = Path(__file__).resolve().parent.parent
-CONF_DIR = ROOT / "conf"
+# A checkout has conf/ at its top; an installed wheel carries the same files as pipeline/conf (pyproject.toml).
+CONF_DIR = ROOT / "conf" if (ROOT / "conf" / "config.yaml").is_file() else Path(__file__).resolve().parent / "conf"
 PARAMS = ROOT / "params.yaml"
 
 
