@@ -492,6 +492,7 @@ model:
     conv_dropout: 0.1
     attn_dropout: 0.1
     kernel_size: 3
+    gaze_zero: normalised
   generator:
     hidden_dim: 192
     layers: 1

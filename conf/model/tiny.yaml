@@ -14,6 +14,10 @@ style:
   conv_dropout: 0.1
   attn_dropout: 0.1
   kernel_size: 3
+  # Style-encoder input gaze set to 0 after normalisation (the authors zero it before: `raw`, see model=zeggs).
+  # Nearly equivalent for a model trained from scratch (a constant input channel acts as a bias, except at the
+  # example's two end frames, where the convolution pads with zeros); it matters for imported weights.
+  gaze_zero: normalised
 generator:
   hidden_dim: 192
   layers: 1

@@ -15,6 +15,7 @@ style:
   conv_dropout: 0.2
   attn_dropout: 0.1
   kernel_size: 3
+  gaze_zero: raw       # the authors' order: raw gaze set to 0, then normalised (DESIGN.md section 2)
 generator:
   hidden_dim: 1024     # GRU state
   layers: 2

@@ -15,12 +15,14 @@ import torch
 from omegaconf import DictConfig
 from torch import nn
 
+from pipeline.errors import UserError
 from pipeline.model.generator import GestureGenerator
 from pipeline.model.speech_encoder import SpeechEncoder
 from pipeline.model.style_encoder import StyleEncoder, sample_embedding
 from pipeline.motion import features
 from pipeline.motion.torch_rotations import quat_from_yaw
 
+GAZE_ZERO_MODES = ("normalised", "raw")
 STAT_KEYS = ("anim_input_mean", "anim_input_std", "anim_output_mean", "anim_output_std",
              "audio_input_mean", "audio_input_std")
 
@@ -91,6 +93,12 @@ class ZeroEGGS(nn.Module):
         self.dt = dt
         self.speech_encoder = SpeechEncoder(audio_dim, speech["hidden_dim"], speech["output_dim"],
                                             speech["kernel_size"], speech["dropout"])
+        # Where the style encoder's gaze block is zeroed (DESIGN.md section 2; docs/departures.md): "normalised"
+        # sets the normalised block to 0, "raw" (the authors' order) sets the raw gaze to 0 before normalising,
+        # so the encoder sees -mean/std there. Checkpoints written before the key existed zeroed after.
+        self.gaze_zero = str(style.get("gaze_zero", "normalised"))
+        if self.gaze_zero not in GAZE_ZERO_MODES:
+            raise UserError(f"model.style.gaze_zero must be one of {', '.join(GAZE_ZERO_MODES)}, got {self.gaze_zero!r}")
         self.style_encoder = StyleEncoder(self.layout.input_dim, style["hidden_dim"], style["embedding_dim"],
                                           style["heads"], style["conv_dropout"], style["attn_dropout"],
                                           style.get("kernel_size", 3))
@@ -125,9 +133,15 @@ class ZeroEGGS(nn.Module):
         return self.speech_encoder((audio - self.audio_input_mean) / _safe_std(self.audio_input_std))
 
     def encode_style(self, anim: torch.Tensor, lengths: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Raw style example frames (B, M, 15J+9) -> mu, logvar; the gaze block is zeroed (not a style cue)."""
-        x = self.normalize_input(anim)
-        x = torch.cat([x[..., : self.layout.output_dim], torch.zeros_like(x[..., self.layout.gaze])], dim=-1)
+        """Raw style example frames (B, M, 15J+9) -> mu, logvar; the gaze block is zeroed (not a style cue),
+        after or before normalisation as `model.style.gaze_zero` says."""
+        y = self.layout.output_dim
+        if self.gaze_zero == "raw":
+            anim = torch.cat([anim[..., :y], torch.zeros_like(anim[..., self.layout.gaze])], dim=-1)
+            x = self.normalize_input(anim)
+        else:
+            x = self.normalize_input(anim)
+            x = torch.cat([x[..., :y], torch.zeros_like(x[..., self.layout.gaze])], dim=-1)
         return self.style_encoder(x, lengths)
 
     def unroll(self, speech: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor,
