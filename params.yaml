@@ -569,6 +569,7 @@ generate:
   samples: 1
   first_pose: example
   blend_in_seconds: 0.3
+  gaze_target: ahead
   pca:
     component: null
     amount: 0.0

@@ -48,6 +48,8 @@ from pipeline.motion.features import decode, extract
 
 log = logging.getLogger(__name__)
 
+# generate.gaze_target: a point straight ahead of the start, or the first-pose clip's own target (the authors')
+GAZE_TARGETS = ("ahead", "first_pose")
 
 
 @dataclass
@@ -176,23 +178,43 @@ class Generator:
 
     def first_pose(self, spec: str, posteriors: Sequence[Posterior]) -> np.ndarray:
         """Raw first pose y: 'example' (first style clip's first frame), 'mean' (training mean) or a BVH."""
+        return self.start_state(spec, posteriors)[0]
+
+    def start_state(self, spec: str, posteriors: Sequence[Posterior]) -> tuple[np.ndarray, np.ndarray | None]:
+        """Raw first pose y and the gaze of the clip it comes from (None for the mean pose).
+
+        The gaze is that clip's target facing point (the median look-at point over its frames, DESIGN.md
+        section 2) in the root space of the first pose's frame, which is where generation starts.
+        """
         spec = str(spec)
+        y = self.model.layout.output_dim
         if spec == "mean":
-            return self.model.anim_output_mean.numpy().astype(np.float32)
+            return self.model.anim_output_mean.numpy().astype(np.float32), None
         if spec == "example":
             ex = next((p.example for p in posteriors if p.example is not None), None)
             if ex is None:
                 log.info("no example clip among the styles: starting from the training mean pose")
-                return self.model.anim_output_mean.numpy().astype(np.float32)
-            return ex.anim[0, : self.model.layout.output_dim]
+                return self.model.anim_output_mean.numpy().astype(np.float32), None
+            return ex.anim[0, :y], ex.anim[0, y:].astype(np.float64)
         bvh = read_motion(spec, self.skeleton, self.fps)
         if bvh.n_frames < 4:
             raise UserError("first-pose clip needs at least 4 frames", spec)
         quats, positions = bvh_mod.bvh_to_local(bvh)
         f = self.cfg.features
-        feats = extract(quats[:4], positions[:4], bvh.parents, bvh.names, 1.0 / self.fps,
+        feats = extract(quats, positions, bvh.parents, bvh.names, 1.0 / self.fps,
                         spine_joint=f.spine_joint, head_joint=f.head_joint, gaze_distance=float(f.gaze_distance))
-        return feats.anim[0, : self.model.layout.output_dim].astype(np.float32)
+        return feats.anim[0, :y].astype(np.float32), feats.anim[0, y:].astype(np.float64)
+
+    def gaze_target(self, clip_gaze: np.ndarray | None) -> np.ndarray | None:
+        """The gaze target generation uses (start root space), per `generate.gaze_target`; None: straight ahead.
+
+        `ahead`: a point `features.gaze_distance` ahead of the start; `first_pose`: the first-pose clip's own
+        target (the authors' generation), straight ahead when the first pose is the mean pose.
+        """
+        mode = str(self.cfg.generate.gaze_target)
+        if mode not in GAZE_TARGETS:
+            raise UserError(f"generate.gaze_target must be one of {', '.join(GAZE_TARGETS)}, got {mode!r}")
+        return clip_gaze if mode == "first_pose" else None
 
     def pca(self, bank: object = None) -> PCA:
         """PCA of style embeddings: of a label table's bank (default: the checkpoint's) or of BVH clips."""
@@ -235,17 +257,22 @@ class Generator:
 
     # ------------------------------------------------------------------------------------------ generate
 
-    def run(self, speech: np.ndarray, style: np.ndarray, first_pose: np.ndarray) -> list[dict[str, np.ndarray]]:
+    def run(self, speech: np.ndarray, style: np.ndarray, first_pose: np.ndarray,
+            gaze_target: np.ndarray | None = None) -> list[dict[str, np.ndarray]]:
         """The network on a batch: speech (B, T, 81), style (B, D) or (B, T, D), first pose (B, Y), raw.
 
-        Every take starts at the origin facing +z, gazing at a point straight ahead (global +z).
+        Every take starts at the origin facing +z, gazing at `gaze_target` ((3,) or (B, 3), world = start
+        root space), or at a point `features.gaze_distance` straight ahead (global +z) when it is None.
         """
         batch = speech.shape[0]
         root_pos = torch.zeros(batch, 3)
         root_rot = torch.zeros(batch, 4)
         root_rot[:, 0] = 1.0
-        gaze = torch.zeros(batch, 3)
-        gaze[:, 2] = float(self.cfg.features.gaze_distance)
+        if gaze_target is None:
+            gaze = torch.zeros(batch, 3)
+            gaze[:, 2] = float(self.cfg.features.gaze_distance)
+        else:
+            gaze = torch.tensor(np.broadcast_to(gaze_target, (batch, 3)), dtype=torch.float32)
         out = self.decoder.run(torch.tensor(speech, dtype=torch.float32), torch.tensor(style, dtype=torch.float32),
                                torch.tensor(first_pose, dtype=torch.float32), root_pos, root_rot, gaze)
         return [{k: v[b].numpy() for k, v in out.items()} for b in range(batch)]
@@ -281,7 +308,8 @@ class Generator:
         posteriors = [self.posterior(item, r) for item, r in zip(items, ranges)]
         speech = self.speech(audio) if not isinstance(audio, np.ndarray) else np.asarray(audio, np.float32)
         n_frames = len(speech)
-        pose0 = self.first_pose(g.first_pose if first_pose is None else first_pose, posteriors)
+        pose0, clip_gaze = self.start_state(g.first_pose if first_pose is None else first_pose, posteriors)
+        gaze = self.gaze_target(clip_gaze)
         comp = g.pca.component if pca_component is None else pca_component
         pca = self.pca(g.pca.bank if pca_bank is None else pca_bank) if comp is not None else None
         tracks = [self.style_track(posteriors, n_frames, temperature, seed + k, _plain(weights if weights is not None
@@ -292,7 +320,7 @@ class Generator:
         per_frame = any(t.ndim == 2 for t in tracks)
         style_batch = np.stack([np.broadcast_to(t, (n_frames, t.shape[-1])) if per_frame else t for t in tracks])
         outs = self.run(np.broadcast_to(speech, (samples,) + speech.shape), style_batch,
-                        np.broadcast_to(pose0, (samples, len(pose0))))
+                        np.broadcast_to(pose0, (samples, len(pose0))), gaze)
         template = next((p.example.bvh for p in posteriors if p.example is not None), None)
         results = []
         for k, (out, track) in enumerate(zip(outs, tracks)):

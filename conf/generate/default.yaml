@@ -14,6 +14,10 @@ seed: 1234
 samples: 1             # sample k uses seed + k; with more than one, `_k` is added to the file names
 first_pose: example    # example (the first style clip's first frame) | mean (training mean pose) | a BVH path
 blend_in_seconds: 0.3  # fade out the jump from the first pose to the first generated frame over this (0: off)
+# Where the character looks (the decoder's gaze input, DESIGN.md section 2): `ahead` = a point
+# features.gaze_distance straight ahead of the start; `first_pose` = the median look-at point of the clip that
+# gives the first pose, as the authors' generation (straight ahead for the mean pose). Not in the paper.
+gaze_target: ahead
 pca:
   component: null      # principal component k (0-based) of the style embeddings to move along
   amount: 0.0          # by this many standard deviations
