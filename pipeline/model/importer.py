@@ -5,18 +5,22 @@
 the restricted unpickler then only creates stand-ins and hands them their saved attribute dict, so no
 code of the authors, nor any other callable, ever runs. From the stand-ins' `_parameters`/`_buffers`/
 `_modules` we rebuild the state dict in the authors' key layout, then rename the keys to ours.
+
+`python -m pipeline.model.importer release=DIR out=DIR` converts a whole release folder (pipeline.model.release).
 """
 from __future__ import annotations
 
 import logging
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import torch
 from torch import nn
 
+from pipeline.cli import entry_point
 from pipeline.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -158,12 +162,17 @@ def _load(path: str | Path, module: nn.Module, table: Mapping[str, str]) -> Auth
     return ckpt
 
 
-def import_speech_encoder(path: str | Path, module: nn.Module) -> AuthorsCheckpoint:
-    """Load the authors' speech_encoder.pt into our SpeechEncoder."""
-    ckpt = _load(path, module, SPEECH_KEYS)
+def check_speech_padding(ckpt: AuthorsCheckpoint, path: str | Path) -> None:
+    """UserError unless the speech encoder's context convolution pads by replication, as ours does."""
     conv = ckpt.modules.get("layer1")
     if conv is not None and conv[1].get("padding_mode", "replicate") != "replicate":
         raise UserError(f"speech encoder uses padding_mode {conv[1]['padding_mode']!r}; ours replicates", path)
+
+
+def import_speech_encoder(path: str | Path, module: nn.Module) -> AuthorsCheckpoint:
+    """Load the authors' speech_encoder.pt into our SpeechEncoder."""
+    ckpt = _load(path, module, SPEECH_KEYS)
+    check_speech_padding(ckpt, path)
     return ckpt
 
 
@@ -175,3 +184,24 @@ def import_style_encoder(path: str | Path, module: nn.Module) -> AuthorsCheckpoi
 def import_decoder(path: str | Path, module: nn.Module) -> AuthorsCheckpoint:
     """Load the authors' decoder.pt ('normal' recurrent decoder) into our GestureGenerator."""
     return _load(path, module, DECODER_KEYS)
+
+
+@entry_point
+def main(argv: Sequence[str] | None = None) -> None:
+    """`python -m pipeline.model.importer release=DIR out=DIR`: a release folder -> DIR/checkpoint.pt."""
+    from pipeline.model.release import base_model_config, import_release
+
+    args: dict[str, str] = {}
+    for item in sys.argv[1:] if argv is None else argv:
+        key, sep, value = item.partition("=")
+        if not sep or key not in ("release", "out") or not value:
+            raise UserError(f"usage: python -m pipeline.model.importer release=DIR out=DIR (got {item!r})")
+        args[key] = value
+    if set(args) != {"release", "out"}:
+        raise UserError("usage: python -m pipeline.model.importer release=DIR out=DIR")
+    path = import_release(args["release"], args["out"], base_model_config())
+    print(path)
+
+
+if __name__ == "__main__":
+    main()
