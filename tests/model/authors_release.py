@@ -122,10 +122,17 @@ def save_whole(module: nn.Module, path: Path) -> Path:
     return path
 
 
-def v1_stand_ins(seed: int) -> tuple[Decoder, Style]:
-    """Decoder and style encoder at the v1 sizes (DESIGN.md section 3), PyTorch's default random init."""
+def v1_stand_ins(seed: int, gain: float = 1.0) -> tuple[Decoder, Style]:
+    """Decoder and style encoder at the v1 sizes (DESIGN.md section 3): PyTorch's default random init, every
+    weight and bias but the LayerNorms' times `gain` (at 1 the untrained network barely reacts to its inputs)."""
     torch.manual_seed(seed)
-    return Decoder(1134, 1131, 64, 64, 1024, 2).eval(), Style(1134, 512, 64, heads=4).eval()
+    decoder, style = Decoder(1134, 1131, 64, 64, 1024, 2).eval(), Style(1134, 512, 64, heads=4).eval()
+    with torch.no_grad():
+        for part in (*decoder.modules(), *style.modules()):
+            if not isinstance(part, nn.LayerNorm):
+                for param in part.parameters(recurse=False):
+                    param.mul_(gain)
+    return decoder, style
 
 
 def write_release(folder: Path, official_dir: Path, decoder: nn.Module, style: nn.Module) -> Path:
