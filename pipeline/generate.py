@@ -15,6 +15,7 @@ CLI (key=value overrides of conf/generate/default.yaml; other config groups as `
         style=[a.bvh,b.bvh] weights=[0.7,0.3] | transitions=[0,10] blend_seconds=2
         pca.component=0 pca.amount=2]
     python -m pipeline.generate batch=jobs.csv out_dir=outputs/mine
+    python -m pipeline.generate experiment=paper checkpoint=imported/checkpoint.pt audio=talk.wav style=a.bvh ...
 
 Temperature scales the style posterior's sigma (0 = the mean embedding); sample k uses seed + k.
 """
@@ -67,10 +68,19 @@ class Result:
 
 
 def default_config(overrides: Sequence[str] = ()) -> DictConfig:
-    """The composed root config (conf/), with `generate` overrides applied (see `apply_overrides`)."""
+    """The composed root config (conf/), with `generate` overrides applied (see `apply_overrides`).
+
+    `experiment=NAME` picks a conf/experiment file when composing (`experiment=paper`: the authors' generation).
+    """
     from pipeline.config import compose
 
-    return apply_overrides(compose(), overrides)
+    groups = [o for o in overrides if o.split("=", 1)[0] == "experiment"]
+    rest = [o for o in overrides if o not in groups]
+    try:
+        cfg = compose(groups)
+    except Exception as err:  # hydra's errors for an unknown experiment name
+        raise UserError(f"bad option {', '.join(groups)}: {str(err).splitlines()[0]}") from None
+    return apply_overrides(cfg, rest)
 
 
 def apply_overrides(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:

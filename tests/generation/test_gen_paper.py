@@ -74,3 +74,13 @@ def test_paper_transitions_switch_at_once(paper_gen, ws):
     assert not np.allclose(happy, sad)
     np.testing.assert_array_equal(track[:60], np.broadcast_to(happy, (60, len(happy))))  # frames 0-59: the first style
     np.testing.assert_array_equal(track[60:], np.broadcast_to(sad, (60, len(sad))))      # from 1.0 s on: the second
+
+
+def test_cli_config_takes_experiment_paper(ws):
+    from pipeline.errors import UserError
+    from pipeline.generate import default_config
+
+    cfg = default_config(["experiment=paper", f"checkpoint={ws.checkpoint}", "seed=3"])
+    assert (cfg.generate.blend_in_seconds, cfg.generate.gaze_target, cfg.generate.seed) == (0.0, "first_pose", 3)
+    with pytest.raises(UserError, match="experiment=nope"):
+        default_config(["experiment=nope"])
