@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import END_SITES, NAMES, OFFSETS, PARENTS
 
 from pipeline.errors import UserError
 from pipeline.generate import Generator, default_config
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion import rotations as R
-
-from conftest import END_SITES, NAMES, OFFSETS, PARENTS
 
 FRAMES, SPEED = 129, 30.0  # the root walks +z at 30 cm/s; the median frame is 64, 64/60 s in: 32 cm ahead
 

@@ -11,6 +11,7 @@ import pytest
 import soundfile as sf
 import torch
 import torch.nn.functional as F
+from authors_release import v1_stand_ins, write_release, write_zeggs_take
 from scipy.spatial.transform import Rotation
 
 from pipeline.config import compose
@@ -18,8 +19,6 @@ from pipeline.generate import Generator, apply_overrides
 from pipeline.model.importer import main as importer_main
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.features import block_slices, extract
-
-from authors_release import v1_stand_ins, write_release, write_zeggs_take
 
 TOLERANCE_CM = 0.1  # per joint, every frame (the issue's bar)
 
@@ -54,8 +53,7 @@ def authors_generation(model, decoder, speech_raw: np.ndarray, style_anim: np.nd
     """Their generation from the documented procedure; returns world joint positions (T, J, 3) in the clip's space."""
     n_joints = len(parents)
     sl = block_slices(n_joints)
-    y_dim = sl["gaze"].start
-    f64 = lambda t: t.detach().double().numpy()  # noqa: E731
+    f64 = lambda t: t.detach().double().numpy()
     in_mean, in_std = f64(model.anim_input_mean), f64(model.anim_input_std)
     in_std = np.where(in_std < 1e-8, 1.0, in_std)
     out_mean, out_std = f64(model.anim_output_mean), f64(model.anim_output_std)
