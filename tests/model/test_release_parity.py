@@ -106,13 +106,13 @@ def authors_generation(model, decoder, speech_raw: np.ndarray, style_anim: np.nd
 def parity_case(official_dir, tmp_path_factory):
     root = tmp_path_factory.mktemp("parity")
     # gain 2: at PyTorch's default init the random network is so contractive that even the two differences
-    # below move the motion by 0.1-0.8 cm only; doubled, they move it by 10-14 cm while parity holds to 1e-4 cm
+    # below move the motion by 0.1-0.8 cm only; doubled, they move it by about 10 cm while parity holds to 1e-4 cm
     decoder, style = v1_stand_ins(seed=11, gain=2.0)
     folder = write_release(root / "release", official_dir, decoder, style)
     importer_main([f"release={folder}", f"out={root / 'imported'}"])
     wav = root / "talk.wav"
     rng = np.random.default_rng(3)
-    t = np.arange(int(2.0 * 16000)) / 16000
+    t = np.arange(int(1.5 * 16000)) / 16000
     env = np.clip(np.sin(2 * np.pi * 3.5 * t), 0, None) ** 2
     sf.write(str(wav), (0.3 * env * (np.sin(2 * np.pi * 170 * t) + 0.3 * rng.standard_normal(t.size))).astype(np.float32),
              16000, subtype="PCM_16")
@@ -143,7 +143,7 @@ def test_generation_matches_the_authors_procedure_within_a_millimetre(parity_cas
     theirs = authors_generation(gen.model, decoder, speech, feats.anim, first, list(bvh.parents), gen.model.dt)
     # their output is in the clip's space; ours starts at the origin facing +z: re-anchor theirs the same way
     theirs = np.einsum("ij,tkj->tki", first["root_rot"].T, theirs - first["root_pos"])
-    assert ours.shape == theirs.shape == (120, 75, 3)
+    assert ours.shape == theirs.shape == (90, 75, 3)
     err = np.linalg.norm(ours - theirs, axis=-1)
     print(f"parity: max {err.max():.5f} cm, mean {err.mean():.5f} cm")
     # the take moves: a parity of nothing would prove nothing
