@@ -150,6 +150,8 @@ def _sha256(path: Path) -> str:
 
 def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping) -> Path:
     """Convert a release folder into `out/checkpoint.pt` (written atomically); returns its path."""
+    if Path(out).exists() and not Path(out).is_dir():
+        raise UserError("out must be a folder (the checkpoint is written into it)", out)
     paths = release_paths(Path(release))
     opts = _read_json(paths["options"])
     definition = _read_json(paths["definition"])
