@@ -153,6 +153,8 @@ def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping
     if Path(out).exists() and not Path(out).is_dir():
         raise UserError("out must be a folder (the checkpoint is written into it)", out)
     paths = release_paths(Path(release))
+    if Path(out).resolve().is_relative_to(Path(release).resolve()):
+        raise UserError("out must be outside the release folder (the release is only read)", out)
     opts = _read_json(paths["options"])
     definition = _read_json(paths["definition"])
     names = [str(n) for n in _get(definition, "bone_names", paths["definition"])]

@@ -266,6 +266,13 @@ def test_bad_release_folders_are_one_line_errors_naming_the_file(release, tmp_pa
     assert not out.exists() or not any(out.iterdir())  # no partial checkpoint
 
 
+def test_the_release_folder_is_never_written(release, capsys):
+    folder = release[0]
+    before = sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+    assert "outside the release" in _one_line_error(capsys, [f"release={folder}", f"out={folder / 'imported'}"])
+    assert sorted(str(p.relative_to(folder)) for p in folder.rglob("*")) == before
+
+
 def test_bad_importer_arguments(tmp_path, capsys):
     assert "usage" in _one_line_error(capsys, [f"release={tmp_path}"])
     assert "usage" in _one_line_error(capsys, [f"release={tmp_path}", "out=x", "model=zeggs"])
