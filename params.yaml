@@ -492,6 +492,7 @@ model:
     conv_dropout: 0.1
     attn_dropout: 0.1
     kernel_size: 3
+    gaze_zero: normalised
   generator:
     hidden_dim: 192
     layers: 1
@@ -568,6 +569,7 @@ generate:
   samples: 1
   first_pose: example
   blend_in_seconds: 0.3
+  gaze_target: ahead
   pca:
     component: null
     amount: 0.0
