@@ -16,6 +16,7 @@ encoder and normalisation statistics apply to ours:
 """
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from pathlib import Path
@@ -128,8 +129,11 @@ def _window(n_fft: int) -> np.ndarray:
     return windows.hann(n_fft, sym=True)
 
 
+@functools.lru_cache(maxsize=8)
 def _mel_basis(sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float) -> np.ndarray:
     """Slaney-style mel filterbank (area-normalised triangles on the Slaney mel scale), float64."""
+    # cached: building it costs more than a few STFT frames, and the streaming generator's features
+    # (pipeline.generation.streaming) call log_mel every few frames
     import librosa
 
     return librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax, htk=False,

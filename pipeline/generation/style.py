@@ -143,8 +143,10 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def transition_schedule(embeddings: np.ndarray, starts: Sequence[int], n_frames: int, blend_frames: int) -> np.ndarray:
-    """Per-frame style (n_frames, D_e): embedding k from frame starts[k] on, each change blended smoothly.
+def transition_schedule(embeddings: np.ndarray, starts: Sequence[int], n_frames: int, blend_frames: int,
+                        first_frame: int = 0) -> np.ndarray:
+    """Per-frame style (n_frames, D_e) of frames first_frame.. : embedding k from frame starts[k] on, each change
+    blended smoothly (`first_frame` lets a stream compute its rows a chunk at a time, pipeline.generation.streaming).
 
     The change to style k is a smoothstep crossfade over `blend_frames` frames centred on starts[k]
     (a hard switch only when blend_frames is 0). starts[0] must be 0 and starts must increase.
@@ -155,7 +157,7 @@ def transition_schedule(embeddings: np.ndarray, starts: Sequence[int], n_frames:
         raise UserError(f"{len(starts)} transition times for {len(embeddings)} styles")
     if starts[0] != 0 or any(b <= a for a, b in zip(starts, starts[1:])):
         raise UserError(f"transition times must start at 0 and increase, got frames {starts}")
-    t = np.arange(n_frames, dtype=np.float64)[:, None]
+    t = np.arange(first_frame, first_frame + n_frames, dtype=np.float64)[:, None]
     out = np.broadcast_to(embeddings[0], (n_frames, embeddings.shape[-1])).copy()
     for k in range(1, len(embeddings)):
         if blend_frames > 0:
