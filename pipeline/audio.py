@@ -122,6 +122,7 @@ def loudness_normalize(x: np.ndarray, sr: int, lufs: float) -> np.ndarray:
     return (np.asarray(x, dtype=np.float64) * gain).astype(np.float32)
 
 
+@functools.lru_cache(maxsize=8)
 def _window(n_fft: int) -> np.ndarray:
     """Symmetric Hann window (the authors' `scipy.signal.hann(n_fft)`, not librosa's periodic one)."""
     from scipy.signal import windows
@@ -144,25 +145,50 @@ def log_mel(x: np.ndarray, cfg: Mapping[str, Any]) -> np.ndarray:
     """Range-normalised log-mel spectrogram (T_stft, n_mels) in [0, 1] of mono audio at cfg.sample_rate."""
     import librosa
 
-    sr, n_fft, hop = int(_cfg(cfg, "sample_rate")), int(_cfg(cfg, "n_fft")), int(_cfg(cfg, "hop_length"))
-    min_amp, db_range = float(_cfg(cfg, "min_amplitude")), float(_cfg(cfg, "db_range"))
+    n_fft, hop = int(_cfg(cfg, "n_fft")), int(_cfg(cfg, "hop_length"))
     x = np.asarray(x, dtype=np.float64)
     if x.size < n_fft:  # too short for one window: pad with silence, as the authors do
         x = np.pad(x, (0, n_fft - x.size))
     spec = librosa.stft(x, n_fft=n_fft, hop_length=hop, win_length=n_fft, window=_window(n_fft),
                         center=True, pad_mode="reflect")
-    mag = np.abs(spec) / n_fft  # "real amplitude": a bin's value reflects the signal's amplitude
+    return _normalised_mel(np.abs(spec), cfg)
+
+
+def _normalised_mel(mag: np.ndarray, cfg: Mapping[str, Any]) -> np.ndarray:
+    """STFT magnitudes (n_fft // 2 + 1, T) -> range-normalised log-mel (T, n_mels) in [0, 1]."""
+    sr, n_fft = int(_cfg(cfg, "sample_rate")), int(_cfg(cfg, "n_fft"))
+    min_amp, db_range = float(_cfg(cfg, "min_amplitude")), float(_cfg(cfg, "db_range"))
+    mag = mag / n_fft  # "real amplitude": a bin's value reflects the signal's amplitude
     mel = _mel_basis(sr, n_fft, int(_cfg(cfg, "n_mels")), float(_cfg(cfg, "fmin")), float(_cfg(cfg, "fmax"))) @ mag
     db = 20.0 * np.log10(np.maximum(mel, min_amp))
     return np.clip((db + db_range) / db_range, 0.0, 1.0).T
 
 
-def stft_frame_features(x: np.ndarray, cfg: Mapping[str, Any]) -> np.ndarray:
-    """The 81 features (n_mels mel + energy) at the STFT frame rate, shape (T_stft, n_mels + 1)."""
-    s = log_mel(x, cfg)
+def _mel_features(s: np.ndarray) -> np.ndarray:
+    """Normalised log-mel (T, n_mels) -> the 81 features: mel in nepers and the energy."""
     amp = 10.0 ** (s / 20.0)  # back from the normalised dB scale to an amplitude ratio in [1, 10**(1/20)]
     energy = np.linalg.norm(amp, axis=1, keepdims=True)
     return np.concatenate([np.log(amp), energy], axis=1)
+
+
+def stft_frame_features(x: np.ndarray, cfg: Mapping[str, Any]) -> np.ndarray:
+    """The 81 features (n_mels mel + energy) at the STFT frame rate, shape (T_stft, n_mels + 1)."""
+    return _mel_features(log_mel(x, cfg))
+
+
+def window_features(x: np.ndarray, first: int, count: int, cfg: Mapping[str, Any]) -> np.ndarray:
+    """`stft_frame_features` of the STFT frames centred at samples first + k * hop (k < count) of `x`, each
+    window wholly inside `x`: the same frames without the padding of the whole-clip transform (streaming)."""
+    import scipy.fft
+
+    n_fft, hop = int(_cfg(cfg, "n_fft")), int(_cfg(cfg, "hop_length"))
+    x = np.asarray(x, dtype=np.float64)
+    lo = first - n_fft // 2
+    if lo < 0 or lo + (count - 1) * hop + n_fft > x.size:
+        raise ValueError(f"frames centred at {first}..+{count} x {hop} reach outside the {x.size} samples given")
+    frames = np.lib.stride_tricks.as_strided(x[lo:], shape=(count, n_fft), strides=(hop * x.strides[0], x.strides[0]))
+    mag = np.abs(scipy.fft.rfft(frames * _window(n_fft), axis=1)).T  # as librosa.stft: scipy's pocketfft
+    return _mel_features(_normalised_mel(mag, cfg))
 
 
 def resample_frames(feats: np.ndarray, src_fps: float, n_frames: int, fps: float) -> np.ndarray:

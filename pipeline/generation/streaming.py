@@ -8,8 +8,8 @@ style and seed:
    `librosa.resample(res_type="soxr_hq")` of the whole signal);
 2. a fixed loudness gain (given, measured on the whole file up front, or on a calibration prefix),
    where the offline path measures the whole file;
-3. STFT frames computed as soon as their window is complete, with the offline function
-   (`audio.stft_frame_features`) on a window of samples whose edges only touch discarded frames;
+3. STFT frames computed as soon as their window is complete (`audio.window_features`, the offline
+   transform's frames without its padding; at the clip's edges the offline `audio.stft_frame_features`);
 4. motion-rate features interpolated exactly as `audio.resample_frames` does;
 5. the speech encoder run with its receptive field (`decoder.encode_speech_range`), frames emitted once
    their right context is in;
@@ -184,11 +184,15 @@ class AudioFeatureStream:
                 return
         if j_max < self.j:
             return
-        s0 = hop * (self.j - self.k) if self.j >= self.k else 0
-        s1 = n if final else hop * j_max + self.half
-        feats = audio_mod.stft_frame_features(self._x[s0 - self._x0: s1 - self._x0], self.cfg)
-        first = self.j - s0 // hop
-        new = feats[first: first + j_max + 1 - self.j]
+        count = j_max + 1 - self.j
+        if self.j >= self.k and not final:  # windows wholly inside the audio: no padding involved
+            new = audio_mod.window_features(self._x, hop * self.j - self._x0, count, self.cfg)
+        else:  # the clip's own edges: the offline transform with its reflect padding, on the samples near them
+            s0 = hop * (self.j - self.k) if self.j >= self.k else 0
+            s1 = n if final else hop * j_max + self.half
+            feats = audio_mod.stft_frame_features(self._x[s0 - self._x0: s1 - self._x0], self.cfg)
+            first = self.j - s0 // hop
+            new = feats[first: first + count]
         self._stft = np.concatenate([self._stft, new])
         self.j = j_max + 1
         # keep the samples the next frame's window (and its left context) reads
