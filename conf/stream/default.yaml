@@ -12,3 +12,7 @@ client:                  # python -m pipeline.stream_client key=value
   listen: udp://127.0.0.1:9000
   out: null              # BVH written from the received frames
   timeout_s: 5.0         # give up when no datagram arrives for this long
+export:                  # python -m pipeline.export_onnx key=value
+  checkpoint: models/all/checkpoint.pt
+  out: null              # folder for the .onnx graphs and zeroeggs.json
+  opset: 18              # ONNX opset (17 or more; torch's exporter writes 18 natively)

@@ -96,7 +96,9 @@ class StyleEncoder(nn.Module):
         x = self.conv_dropout(self.norm2(F.relu(self._conv(self.conv2, x, keep))))
         x = (x + positional_encoding(frames, x.shape[-1], x.device, x.dtype)) * keep
 
-        attn = self._self_attention(x, pad_mask if bool(pad_mask.any()) else None)
+        # torch.export (ONNX, pipeline.export_onnx) cannot branch on data: it always keeps the mask
+        masked = torch.compiler.is_exporting() or bool(pad_mask.any())
+        attn = self._self_attention(x, pad_mask if masked else None)
         x = self.attn_norm(self.attn_dropout(attn) + x) * keep
         ff = self._conv(self.ff_conv2, F.relu(self._conv(self.ff_conv1, x, keep)), keep)
         x = self.ff_norm(self.ff_dropout(ff) + x) * keep
