@@ -151,6 +151,43 @@ def main() -> None:
         print(f"frames_per_s_b{batch}_{tag}={rates[tag]:.0f}")
     print(f"frames_per_s_b64={max(rates.values()):.0f}")
     print(f"loadavg_1min_end={os.getloadavg()[0]:.2f}")
+    onnxruntime_figure(model, audio_x, style_x, pose0, args.repeats, args.threads)
+
+
+def onnxruntime_figure(model, audio_x: torch.Tensor, style_x: torch.Tensor, pose0: torch.Tensor, repeats: int,
+                       threads: int) -> None:
+    """`ms_per_frame_b1_onnxruntime`: the graphs of `pipeline.export_onnx` run by onnxruntime at batch 1 (speech
+    and style encoding included, as in the fused timings), one decoder step per frame."""
+    try:
+        import onnxruntime as ort
+
+        from pipeline.export_onnx import export_graphs
+    except ImportError:
+        print("ms_per_frame_b1_onnxruntime=nan")  # the onnx extra is not installed
+        return
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = export_graphs(model, Path(tmp), 18)
+        sess = {k: ort.InferenceSession(str(p), opts, providers=["CPUExecutionProvider"]) for k, p in paths.items()}
+    audio, style, first = audio_x.numpy(), style_x.numpy(), pose0.numpy()
+    rpos, yaw, gaze = np.zeros((1, 3), np.float32), np.zeros(1, np.float32), np.array([[0, 0, 100.0]], np.float32)
+
+    def run() -> np.ndarray:
+        speech = sess["speech_encoder"].run(None, {"audio_features": audio})[0]
+        mu = sess["style_encoder"].run(None, {"style_anim": style})[0]
+        state = sess["decoder_init"].run(None, {"first_pose": first, "root_pos": rpos, "yaw": yaw,
+                                                "gaze_target": gaze, "style": mu})[0]
+        pose, pos, y = first, rpos, yaw
+        step = sess["decoder_step"]
+        for t in range(1, speech.shape[1]):
+            pose, pos, y, state = step.run(None, {"pose": pose, "root_pos": pos, "yaw": y, "gaze_target": gaze,
+                                                  "speech": speech[:, t], "style": mu, "state": state})
+        return pose
+
+    run()  # warm-up
+    t_ort, _ = _timed(run, repeats)
+    print(f"ms_per_frame_b1_onnxruntime={1e3 * t_ort / audio.shape[1]:.3f}")
 
 
 if __name__ == "__main__":

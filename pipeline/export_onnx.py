@@ -146,6 +146,17 @@ def _export_one(module: nn.Module, args: tuple, names_in: list[str], names_out: 
     onnx.checker.check_model(str(path), full_check=True)
 
 
+@torch.no_grad()
+def export_graphs(model: ZeroEGGS, folder: Path, opset: int) -> dict[str, Path]:
+    """Write the four graphs of `model` (eval mode) as folder/NAME.onnx; returns their paths by name."""
+    paths = {}
+    for name, (module, args, ins, outs, dyn) in _graphs(model.eval()).items():
+        log.info("exporting %s", name)
+        paths[name] = Path(folder) / f"{name}.onnx"
+        _export_one(module, args, ins, outs, dyn, paths[name], opset)
+    return paths
+
+
 def sidecar(loaded: Loaded, audio_cfg: Any, features_cfg: Any, opset: int, fps: float) -> dict[str, Any]:
     """The JSON that tells a runtime how to feed the graphs: features, layout, skeleton, normalisation."""
     model, sk = loaded.model, loaded.skeleton
@@ -190,10 +201,8 @@ def export(loaded: Loaded, out: str | Path, audio_cfg: Any, features_cfg: Any, o
         raise UserError(f"opset must be 17 or more, got {opset}")
     model = loaded.model.eval()
     fps = 1.0 / model.dt
-    with atomic_dir(out) as tmp, torch.no_grad():
-        for name, (module, args, ins, outs, dyn) in _graphs(model).items():
-            log.info("exporting %s", name)
-            _export_one(module, args, ins, outs, dyn, tmp / f"{name}.onnx", opset)
+    with atomic_dir(out) as tmp:
+        export_graphs(model, tmp, opset)
         (tmp / SIDECAR).write_text(json.dumps(sidecar(loaded, audio_cfg, features_cfg, opset, fps), indent=1))
     return Path(out)
 
