@@ -4,7 +4,8 @@ A random-weight model of conf/model/<model>.yaml on the 75-joint ZEGGS skeleton 
 speech (16 kHz) in 20 ms chunks, fed as fast as it is generated, on 1 and then 2 threads. Per chunk the latency
 is the time from the chunk's arrival (the push) to its poses (features, speech encoder, decoder, decoded local
 transforms, blend-in): what comes on top of `lookahead_ms`, the stated latency floor of the features and the
-speech encoder. `realtime_factor` is seconds of audio per second of generation. Prints key=value lines
+speech encoder. `realtime_factor` is seconds of audio per second of generation (`realtime_factor_cpu` per
+second of the process's CPU time, which another process on a shared core does not inflate). Prints key=value lines
 (medians over repeats; `_1thread` for one thread); the machine's load average is printed beside them.
 """
 from __future__ import annotations
@@ -64,19 +65,19 @@ def checkpoint(model_name: str, folder: Path) -> Path:
     return path
 
 
-def run_once(gen: Generator, x: np.ndarray, sr: int, chunk: int) -> tuple[list[float], float]:
-    """Stream `x`; per-chunk latencies (s) and the total time (s)."""
+def run_once(gen: Generator, x: np.ndarray, sr: int, chunk: int) -> tuple[list[float], float, float]:
+    """Stream `x`; per-chunk latencies (s), the total wall time and the process CPU time (s)."""
     post = [gen.posterior(np.zeros(gen.model.style_dim, np.float32))]
     sched, rng = stream_styles(gen, post, 1.0, 0, None, None, 1.0)
     sg = StreamingGenerator(gen, sched, gen.first_pose("mean", post), sr, 1.0, None, 0.3, rng, 1.0)
     lat = []
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     for i in range(0, len(x), chunk):
         t = time.perf_counter()
         sg.push(x[i: i + chunk])
         lat.append(time.perf_counter() - t)
     sg.finish()
-    return lat, time.perf_counter() - t0
+    return lat, time.perf_counter() - t0, time.process_time() - c0
 
 
 def main() -> None:
@@ -102,12 +103,13 @@ def main() -> None:
         for threads, suffix in ((1, "_1thread"), (2, "")):
             torch.set_num_threads(threads)
             run_once(gen, x[: sr * 2], sr, chunk)  # warm-up (allocator, oneDNN kernels)
-            p50, p99, rtf = [], [], []
+            p50, p99, rtf, rtf_cpu = [], [], [], []
             for _ in range(args.repeats):
-                lat, total = run_once(gen, x, sr, chunk)
+                lat, total, cpu = run_once(gen, x, sr, chunk)
                 p50.append(np.percentile(lat, 50))
                 p99.append(np.percentile(lat, 99))
                 rtf.append(args.seconds / total)
+                rtf_cpu.append(args.seconds / cpu)
             if suffix == "_1thread":
                 post = [gen.posterior(np.zeros(gen.model.style_dim, np.float32))]
                 sched, _ = stream_styles(gen, post, 1.0, 0, None, None, 1.0)
@@ -116,6 +118,8 @@ def main() -> None:
             print(f"latency_ms_p50{suffix}={1e3 * statistics.median(p50):.3f}")
             print(f"latency_ms_p99{suffix}={1e3 * statistics.median(p99):.3f}")
             print(f"realtime_factor{suffix}={statistics.median(rtf):.1f}")
+            # per second of the process's CPU time: what a busy machine leaves of the wall-clock figure
+            print(f"realtime_factor_cpu{suffix}={statistics.median(rtf_cpu):.1f}")
     print(f"loadavg_1min_end={os.getloadavg()[0]:.2f}")
 
 

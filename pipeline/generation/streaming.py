@@ -18,6 +18,7 @@ style and seed:
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
@@ -457,11 +458,25 @@ class StreamingGenerator:
         """Feed an audio chunk (samples,) or (samples, channels), int16 or float; returns the new frames."""
         x = as_mono_float(samples)
         self.samples_in += x.size
-        return self._advance(self.audio.push(x, final=False), final=False)
+        with self._threads():
+            return self._advance(self.audio.push(x, final=False), final=False)
 
     def finish(self) -> Frames:
         """End of the audio: returns the last frames (the right edge of every window is now known)."""
-        return self._advance(self.audio.push(np.zeros(0, np.float32), final=True), final=True)
+        with self._threads():
+            return self._advance(self.audio.push(np.zeros(0, np.float32), final=True), final=True)
+
+    @contextlib.contextmanager
+    def _threads(self):
+        """Cap torch's threads at generate.loop_threads for a push: a chunk's few frames make every product too
+        small to split across threads (on a busy machine the threads' synchronisation costs 20x the work)."""
+        threads, cap = torch.get_num_threads(), self.gen.decoder.loop_threads
+        if cap is not None:
+            torch.set_num_threads(min(threads, int(cap)))
+        try:
+            yield
+        finally:
+            torch.set_num_threads(threads)
 
     def _advance(self, feats: np.ndarray, final: bool) -> Frames:
         emb = self.speech.push(feats, final)
