@@ -25,7 +25,7 @@ from pipeline.config import CONF_DIR
 from pipeline.errors import UserError
 from pipeline.generate import Generator, Result, _as_list, _plain, apply_overrides, default_config, set_threads
 from pipeline.generation import pose_packets as pk
-from pipeline.generation.streaming import Frames, StreamingGenerator, file_gain, stream_styles
+from pipeline.generation.streaming import Frames, StreamingGenerator, StyleSchedule, file_gain, stream_styles
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +73,17 @@ def _send_frames(sender: pk.Sender | None, frames: Frames, fps: float, hips: int
                                     frames.positions[k, hips], frames.quats[k]))
 
 
+def warm_up(gen: Generator, sample_rate: int, chunk: int) -> None:
+    """Stream half a second of silence once, untimed: the first push would otherwise pay for librosa's lazy
+    imports and the first-call set-up of the torch kernels (seconds), as an engine primes a stream."""
+    sched = StyleSchedule(np.zeros(gen.model.style_dim, np.float32), 0)
+    sg = StreamingGenerator(gen, sched, gen.model.anim_output_mean.numpy(), sample_rate, 1.0, None, 0.0)
+    silence = np.zeros(max(chunk, sample_rate // 2), np.float32)
+    for i in range(0, len(silence), chunk):
+        sg.push(silence[i: i + chunk])
+    sg.finish()
+
+
 def run(cfg: DictConfig) -> dict[str, float]:
     """Stream `cfg.generate.audio` chunk by chunk; write the BVH; return the figures printed by `main`."""
     g, s = cfg.generate, cfg.stream
@@ -112,6 +123,7 @@ def run(cfg: DictConfig) -> dict[str, float]:
             "offsets": np.asarray(offsets, float).tolist(), "fps": gen.fps, "hips": gen.hips,
             "lookahead_ms": sg.lookahead_ms, "rotation_order": "wxyz"}))
     chunk = max(1, int(round(chunk_ms * sr / 1e3)))
+    warm_up(gen, sr, chunk)
     out = _Collect()
     latency, busy = [], 0.0
     t0 = time.perf_counter()
