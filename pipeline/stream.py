@@ -103,7 +103,13 @@ def run(cfg: DictConfig) -> dict[str, float]:
     sender = pk.Sender(str(s.send)) if s.send is not None else None  # refuses non-loopback before any work
     gen = Generator(cfg=cfg)
     items = _as_list(g.style)
-    posteriors = [gen.posterior(item, _plain(g.frames)) for item in items]
+    ranges = _plain(g.frames)  # one range for every clip, or one per style (as pipeline.generate reads it)
+    if isinstance(ranges, (list, tuple)) and ranges and isinstance(ranges[0], (list, tuple, str, type(None))):
+        if len(ranges) != len(items):
+            raise UserError(f"{len(ranges)} frame ranges for {len(items)} styles")
+    else:
+        ranges = [ranges] * len(items)
+    posteriors = [gen.posterior(item, r) for item, r in zip(items, ranges)]
     comp = g.pca.component
     pca = gen.pca(g.pca.bank) if comp is not None else None
     temperature, seed = float(g.temperature), int(g.seed)

@@ -59,6 +59,8 @@ class Frames:
 def as_mono_float(samples: np.ndarray) -> np.ndarray:
     """Audio samples (n,) or (n, channels), int16/int32 PCM or float, as mono float32 (as `audio.read_audio`)."""
     x = np.asarray(samples)
+    if np.issubdtype(x.dtype, np.unsignedinteger):
+        raise UserError(f"audio chunk of unsigned {x.dtype}: give signed PCM (int16, int32) or float samples")
     if np.issubdtype(x.dtype, np.integer):
         # soundfile's float reading of PCM: the integer divided by 2^(bits - 1)
         x = x.astype(np.float32) / np.float32(2 ** (8 * x.dtype.itemsize - 1))

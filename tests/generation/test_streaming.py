@@ -179,6 +179,8 @@ def test_misuse_is_a_user_error(gen, ws):
     sg = make_stream(gen, [gen.posterior(ws.happy)], 16000, 1.0)
     with pytest.raises(UserError, match="NaN"):
         sg.push(np.array([0.0, np.nan], np.float32))
+    with pytest.raises(UserError, match="unsigned"):
+        sg.push(np.zeros(16, np.uint8))
     with pytest.raises(UserError, match="shape"):
         sg.push(np.zeros((2, 2, 2), np.float32))
     sg.push(np.zeros(1600, np.float32))

@@ -93,6 +93,18 @@ def test_client_command_writes_the_received_bvh(ws, tmp_path, capsys):
     assert bvh_mod.read_bvh(out).n_frames == 180
 
 
+def test_stream_cli_transition_with_frame_ranges_equals_generate(ws, tmp_path, capsys):
+    extra = ("style=[" + f"{ws.happy},{ws.sad}" + "]", "transitions=[0,1.5]", "blend_seconds=0.5",
+             'frames=["0 150","20 170"]', "temperature=0.7")
+    stream.main(_args(ws, tmp_path / "s.bvh", "chunk_ms=30", *extra))  # the later style= wins
+    generate_main(_args(ws, tmp_path / "g.bvh", *extra))
+    a, b = bvh_mod.read_bvh(tmp_path / "s.bvh"), bvh_mod.read_bvh(tmp_path / "g.bvh")
+    np.testing.assert_allclose(a.motion, b.motion, atol=1e-3)
+    track = np.load(tmp_path / "s.npy")
+    assert track.shape == (180, ws.model.style_dim) and np.abs(track[-1] - track[0]).max() > 1e-3  # a transition
+    np.testing.assert_allclose(track, np.load(tmp_path / "g.npy"), atol=1e-6)
+
+
 def test_realtime_feeds_at_playback_speed(ws, tmp_path, capsys):
     audio = write_speech(tmp_path / "one.wav", 1.0, 2)
     t = time.perf_counter()
