@@ -68,8 +68,9 @@ def checkpoint(model_name: str, folder: Path) -> Path:
 def run_once(gen: Generator, x: np.ndarray, sr: int, chunk: int) -> tuple[list[float], float, float]:
     """Stream `x`; per-chunk latencies (s), the total wall time and the process CPU time (s)."""
     post = [gen.posterior(np.zeros(gen.model.style_dim, np.float32))]
-    sched, rng = stream_styles(gen, post, 1.0, 0, None, None, 1.0)
-    sg = StreamingGenerator(gen, sched, gen.first_pose("mean", post), sr, 1.0, None, 0.3, rng, 1.0)
+    sched, rng = stream_styles(gen, post, 1.0, 0, None, None, 1.0, None, None, 0.0)
+    sg = StreamingGenerator(gen, sched, gen.first_pose("mean", post), sr, 1.0, None,
+                            float(gen.cfg.generate.blend_in_seconds), rng, 1.0)
     lat = []
     c0, t0 = time.process_time(), time.perf_counter()
     for i in range(0, len(x), chunk):
@@ -112,8 +113,9 @@ def main() -> None:
                 rtf_cpu.append(args.seconds / cpu)
             if suffix == "_1thread":
                 post = [gen.posterior(np.zeros(gen.model.style_dim, np.float32))]
-                sched, _ = stream_styles(gen, post, 1.0, 0, None, None, 1.0)
-                sg = StreamingGenerator(gen, sched, gen.first_pose("mean", post), sr, 1.0, None, 0.3, None, 1.0)
+                sched, _ = stream_styles(gen, post, 1.0, 0, None, None, 1.0, None, None, 0.0)
+                sg = StreamingGenerator(gen, sched, gen.first_pose("mean", post), sr, 1.0, None, 0.3, None,
+                                        1.0)
                 print(f"lookahead_ms={sg.lookahead_ms:.1f}")
             print(f"latency_ms_p50{suffix}={1e3 * statistics.median(p50):.3f}")
             print(f"latency_ms_p99{suffix}={1e3 * statistics.median(p99):.3f}")

@@ -77,7 +77,7 @@ def warm_up(gen: Generator, sample_rate: int, chunk: int) -> None:
     """Stream half a second of silence once, untimed: the first push would otherwise pay for librosa's lazy
     imports and the first-call set-up of the torch kernels (seconds), as an engine primes a stream."""
     sched = StyleSchedule(np.zeros(gen.model.style_dim, np.float32), 0)
-    sg = StreamingGenerator(gen, sched, gen.model.anim_output_mean.numpy(), sample_rate, 1.0, None, 0.0)
+    sg = StreamingGenerator(gen, sched, gen.model.anim_output_mean.numpy(), sample_rate, 1.0, None, 0.0, None, 1.0)
     silence = np.zeros(max(chunk, sample_rate // 2), np.float32)
     for i in range(0, len(silence), chunk):
         sg.push(silence[i: i + chunk])

@@ -346,14 +346,12 @@ class StyleSchedule:
     """The style of each frame: one embedding, or a sequence of them crossfaded as `style.transition_schedule`
     does, optionally moved along a PCA axis; completed transitions are dropped (bounded state)."""
 
-    def __init__(self, embedding: np.ndarray, blend_frames: int, pca: PCA | None = None,
-                 pca_component: int | None = None, pca_amount: float = 0.0) -> None:
+    def __init__(self, embedding: np.ndarray, blend_frames: int, move: tuple[PCA, int, float] | None = None) -> None:
+        """`move`: (PCA, component, amount in standard deviations) applied to every row, as `PCA.move`."""
         self.embeddings = [np.asarray(embedding, np.float32)]
         self.starts = [0]
         self.blend = int(blend_frames)
-        self.pca, self.component, self.amount = pca, pca_component, float(pca_amount)
-        if pca_component is not None and pca is None:
-            raise ValueError("a PCA move needs the PCA")
+        self.move = move
 
     @property
     def dim(self) -> int:
@@ -383,8 +381,9 @@ class StyleSchedule:
         else:
             track = transition_schedule(np.stack(self.embeddings), [s - base for s in self.starts], hi - lo,
                                         self.blend, first_frame=lo - base)
-        if self.component is not None:
-            track = self.pca.move(track, int(self.component), self.amount)
+        if self.move is not None:
+            pca, component, amount = self.move
+            track = pca.move(track, int(component), float(amount))
         return np.asarray(track, np.float32)
 
 
@@ -392,8 +391,10 @@ class StreamingGenerator:
     """Audio chunks in, poses out, with a stated latency (`lookahead_ms`); see docs/streaming.md."""
 
     def __init__(self, gen, style: StyleSchedule, first_pose: np.ndarray, sample_rate: int, gain: float | None,
-                 calibrate_seconds: float | None, blend_in_seconds: float, rng: np.random.Generator | None = None,
-                 temperature: float = 1.0) -> None:
+                 calibrate_seconds: float | None, blend_in_seconds: float, rng: np.random.Generator | None,
+                 temperature: float) -> None:
+        """`gain`: linear loudness gain, or None to measure it on the first `calibrate_seconds`; `rng` and
+        `temperature` draw live style changes given as posteriors (rng None: embeddings only)."""
         self.gen, self.style = gen, style
         self.fps = gen.fps
         self.sample_rate = int(sample_rate)
@@ -539,9 +540,8 @@ class StreamingGenerator:
 
 
 def stream_styles(gen, posteriors: Sequence[Any], temperature: float, seed: int, weights: Sequence[float] | None,
-                  transitions: Sequence[float] | None, blend_seconds: float, pca: PCA | None = None,
-                  pca_component: int | None = None, pca_amount: float = 0.0
-                  ) -> tuple[StyleSchedule, np.random.Generator]:
+                  transitions: Sequence[float] | None, blend_seconds: float, pca: PCA | None,
+                  pca_component: int | None, pca_amount: float) -> tuple[StyleSchedule, np.random.Generator]:
     """The style schedule the offline `Generator.style_track` would build (same draws from Generator(seed)), and
     the rng for later live changes."""
     blend_frames = int(round(float(blend_seconds) * gen.fps))
@@ -564,7 +564,9 @@ def stream_styles(gen, posteriors: Sequence[Any], temperature: float, seed: int,
         raise UserError(f"{len(starts)} transition times for {len(draws)} styles")
     if starts[0] != 0:
         raise UserError(f"transition times must start at 0 and increase, got frames {starts}")
-    sched = StyleSchedule(draws[0], blend_frames, pca, pca_component, pca_amount)
+    if pca_component is not None and pca is None:
+        pca = gen.pca()
+    sched = StyleSchedule(draws[0], blend_frames, None if pca_component is None else (pca, pca_component, pca_amount))
     for d, s in zip(draws[1:], starts[1:]):
         sched.add(d, s)
     return sched, rng

@@ -18,7 +18,7 @@ SEED, TEMP = 7, 1.0
 
 
 def make_stream(gen, posteriors, sample_rate, gain, transitions=None, blend_seconds=1.0, calibrate=None):
-    sched, rng = stream_styles(gen, posteriors, TEMP, SEED, None, transitions, blend_seconds)
+    sched, rng = stream_styles(gen, posteriors, TEMP, SEED, None, transitions, blend_seconds, None, None, 0.0)
     return StreamingGenerator(gen, sched, gen.first_pose("example", posteriors), sample_rate, gain, calibrate,
                               float(gen.cfg.generate.blend_in_seconds), rng, TEMP)
 
