@@ -187,3 +187,13 @@ def test_misuse_is_a_user_error(gen, ws):
     sg.finish()
     with pytest.raises(UserError, match="finished"):
         sg.push(np.zeros(16, np.float32))
+
+
+def test_window_features_are_the_offline_stft_frames(gen):
+    cfg = gen.cfg.audio
+    x = np.random.default_rng(3).standard_normal(8000)
+    full = audio_mod.stft_frame_features(x, cfg)
+    # frames 2.. are the first whose 800-sample window lies inside the clip (centre 400 + 200 k)
+    np.testing.assert_array_equal(audio_mod.window_features(x, 400, 35, cfg), full[2:37])
+    with pytest.raises(ValueError, match="outside"):
+        audio_mod.window_features(x, 200, 2, cfg)
