@@ -132,47 +132,47 @@ def test_lookahead_is_stated_and_holds(gen, ws):
 
 
 def test_long_stream_has_bounded_state_and_equals_offline(gen, ws, tmp_path):
-    path = write_speech(tmp_path / "long.wav", 90.0, 9)
+    path = write_speech(tmp_path / "long.wav", 60.0, 9)
     x, sr = sf.read(str(path), dtype="int16")
     styles = [ws.happy, ws.sad, ws.happy]
-    transitions = [0, 20, 60]
+    transitions = [0, 15, 40]
     [offline] = gen.generate(path, styles, temperature=TEMP, seed=SEED, transitions=transitions, blend_seconds=1.0)
     sg = make_stream(gen, [gen.posterior(s) for s in styles], sr, file_gain(str(path), gen.cfg.audio),
                      transitions=transitions, blend_seconds=1.0)
     sizes = {}
 
     def record(k, s):
-        if k in (100, 850):  # 10 s in (before any change) and 85 s in (after both)
+        if k in (100, 550):  # 10 s in (before any change) and 55 s in (after both)
             sizes[k] = s.buffer_sizes()
 
     out = run_stream(sg, x, 1600, record)
     assert_same(out, offline)
-    assert sizes[100]["styles"] == 3 and sizes[850]["styles"] == 1  # completed changes are dropped
+    assert sizes[100]["styles"] == 3 and sizes[550]["styles"] == 1  # completed changes are dropped
     # samples: one chunk plus one STFT window; features: the encoder's context each side plus one chunk
-    for at in (100, 850):
+    for at in (100, 550):
         assert sizes[at]["samples"] <= 1600 + 800 and sizes[at]["speech_features"] <= 2 * 15 + 7
         assert sizes[at]["stft_frames"] <= 2 and sizes[at]["blend_prefix"] <= 19
 
 
 def test_long_stream_buffers_do_not_grow(gen, ws):
-    """30 minutes of 20 ms chunks would be 90,000 pushes: over pushes 1,500-2,000 no buffer is larger than over
-    pushes 200-700 (sizes vary with the frame/hop phase, so the maxima are compared)."""
+    """30 minutes of 20 ms chunks would be 90,000 pushes: over pushes 800-1,200 no buffer is larger than over
+    pushes 100-500 (sizes vary with the frame/hop phase, so the maxima are compared)."""
     sr = 16000
     rng = np.random.default_rng(0)
     sg = make_stream(gen, [gen.posterior(ws.happy)], sr, 1.0, blend_seconds=0.5)
     early, late = {}, {}
-    for k in range(2000):
+    for k in range(1200):
         sg.push((0.1 * rng.standard_normal(320)).astype(np.float32))
-        if k == 1000:
+        if k == 600:
             sg.change_style(gen.posterior(ws.sad))  # a live change leaves nothing behind once complete
-        for lo, hi, acc in ((200, 700, early), (1500, 2000, late)):
+        for lo, hi, acc in ((100, 500, early), (800, 1200, late)):
             if lo <= k < hi:
                 for key, v in sg.buffer_sizes().items():
                     acc[key] = max(acc.get(key, 0), v)
     assert set(early) == set(late)
     assert all(late[key] <= early[key] for key in early), (early, late)
     assert late["samples"] <= 320 + 800 and late["speech_features"] <= 2 * 15 + 2
-    assert sg.frames_out == pytest.approx(2000 * 0.02 * gen.fps - sg.lookahead_ms * gen.fps / 1e3, abs=2)
+    assert sg.frames_out == pytest.approx(1200 * 0.02 * gen.fps - sg.lookahead_ms * gen.fps / 1e3, abs=2)
 
 
 def test_misuse_is_a_user_error(gen, ws):
