@@ -269,7 +269,8 @@ class SpeechEncoderStream:
 
 
 class DecoderStream:
-    """`FusedDecoder.run` at batch 1, stepped a few frames at a time: the same folded weights and arithmetic."""
+    """`FusedDecoder.run` at batch 1, stepped a few frames at a time: the same folded weights and arithmetic.
+    (Its caller caps torch's threads, as `FusedDecoder.run` does in its frame loop: `StreamingGenerator._threads`.)"""
 
     @torch.inference_mode()
     def __init__(self, fused: FusedDecoder, first_pose: np.ndarray, style0: np.ndarray, gaze_distance: float) -> None:
@@ -299,7 +300,7 @@ class DecoderStream:
         H3, H4 = 3 * H, 4 * H
         cond = torch.cat([speech, style], -1)
         pre_cond = f.cond(cond).reshape(1, n, H4).transpose(0, 1).contiguous()
-        prev = torch.cat([self.prev_style, style[:-1]])
+        prev = self.prev_style if n == 1 else torch.cat([self.prev_style, style[:-1]])
         if f.skip:
             add = prev @ f.skip_fold.T
             if self.i == 1:
@@ -308,9 +309,6 @@ class DecoderStream:
             root_skip = (style @ f.skip_root.T).numpy()
         tops = torch.empty(n, 1, H)
         rpos_out, yaw_out = np.empty((n, 3)), np.empty(n)
-        threads = torch.get_num_threads()
-        if f.loop_threads is not None:
-            torch.set_num_threads(min(threads, int(f.loop_threads)))
         top_k = f.layers - 1
         hs, gh_next = self.hs, self.gh_next
         for t in range(n):
@@ -333,7 +331,6 @@ class DecoderStream:
                 vel = vel + root_skip[t]
             self.rpos, self.yaw = _root_step(self.rpos, self.yaw, vel, f.model.dt)
             rpos_out[t], yaw_out[t] = self.rpos[0], self.yaw[0]
-        torch.set_num_threads(threads)
         poses = f.out(tops[:, 0])
         if f.skip:
             poses += style @ f.skip_out.T

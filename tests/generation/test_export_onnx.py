@@ -17,8 +17,8 @@ ort = pytest.importorskip("onnxruntime")
 pytest.importorskip("onnxscript")
 
 TOL = 1e-4
-# exporting four graphs through torch.export + onnxscript takes 10-30 s on this machine kind
-pytestmark = pytest.mark.slow
+# exporting four graphs through torch.export + onnxscript takes 10-40 s on this machine kind
+slow = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +34,7 @@ def _session(folder, name):
     return ort.InferenceSession(str(folder / f"{name}.onnx"), providers=["CPUExecutionProvider"])
 
 
+@slow
 def test_sidecar_and_graphs(exported, ws):
     import onnx
 
@@ -53,6 +54,7 @@ def test_sidecar_and_graphs(exported, ws):
     assert blocks["root_vel"] == [0, 3] and max(b[1] for b in blocks.values()) == meta["pose_layout"]["input_dim"]
 
 
+@slow
 def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
     model = ws.model
     feats = audio_mod.file_features(ws.talk, gen.cfg.audio, fps=60.0)[None]          # (1, 180, 81)
@@ -90,3 +92,18 @@ def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
            "yaw": np.abs(np.stack(yaws, 1) - yaw_of(ref["root_rot"]).numpy()).max()}
     assert max(err.values()) <= TOL, err
     assert np.abs(np.diff(poses, axis=1)).max() > 1e-2  # the clip moves: the comparison is not vacuous
+
+
+@pytest.mark.parametrize("args,match", [([], "no output folder"), (["opset=16"], "opset must be 17"),
+                                        (["bogus=1"], "unknown option")])
+def test_export_errors_are_one_line_and_leave_nothing(ws, tmp_path, capsys, args, match):
+    from pipeline.export_onnx import main
+
+    out = tmp_path / "export"
+    extra = [] if args == [] else [f"out={out}"]
+    with pytest.raises(SystemExit) as exc:
+        main([f"checkpoint={ws.checkpoint}", *extra, *args])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and match in err[0]
+    assert not list(tmp_path.iterdir())
