@@ -1,20 +1,38 @@
 # The ZeroEGGS pipeline. `dvc repro` runs it on the synthetic corpus (the default in params.yaml);
 # `dvc exp run -S data=zeggs` composes conf/ with Hydra for the real dataset.
 stages:
+  # `data.synthesize` and `data.extract` are lists: one stage per entry, none where the list is empty.
+  # The synthetic corpus (data=synthetic) writes only paths.synthetic; data=zeggs synthesises nothing and
+  # extracts the release's split zip into data.extract_dir. Nothing writes inside the user's data/raw/.
   synthesize:
-    cmd: python -m pipeline.data.synthetic
-    deps:
-      - pipeline/data/synthetic.py
-      - pipeline/data/speech_synth.py
-      - pipeline/data/zeggs_skeleton.py
-      - pipeline/motion/bvh.py
-    params:
-      - seed
-      - synth
-      - data.raw_dir
-      - data.styles
-    outs:
-      - data/raw/synthetic
+    foreach: ${data.synthesize}
+    do:
+      cmd: python -m pipeline.data.synthetic
+      deps:
+        - pipeline/data/synthetic.py
+        - pipeline/data/speech_synth.py
+        - pipeline/data/zeggs_skeleton.py
+        - pipeline/motion/bvh.py
+      params:
+        - seed
+        - synth
+        - paths.synthetic
+        - data.styles
+      outs:
+        - ${paths.synthetic}
+
+  extract:
+    foreach: ${data.extract}
+    do:
+      cmd: python -m pipeline.data.split_zip
+      deps:
+        - pipeline/data/split_zip.py
+        - ${data.archive_dir}
+      params:
+        - data.archive
+        - data.extract_dir
+      outs:
+        - ${data.extract_dir}
 
   ingest:
     cmd: python -m pipeline.data.ingest
@@ -23,11 +41,13 @@ stages:
       - pipeline/motion/bvh.py
       - pipeline/audio.py
       - ${data.raw_dir}
+      - ${data.info_csv}
     params:
       - data
       - paths.processed
     outs:
       - data/processed/manifest.csv
+      - data/processed/offset_spread.csv
 
   features:
     cmd: python -m pipeline.data.featurize
@@ -51,6 +71,7 @@ stages:
         - pipeline/train.py
         - pipeline/model
         - pipeline/data/windows.py
+        - pipeline/data/splits.py
         - pipeline/motion
         - data/processed/features
       params:
@@ -62,6 +83,7 @@ stages:
         - models/${item}/checkpoint.pt:
             persist: true     # so that `train.resume=true` can continue an interrupted run
         - models/${item}/stats.npz
+        - models/${item}/takes.csv
       metrics:
         - models/${item}/metrics.json:
             cache: false

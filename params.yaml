@@ -1,9 +1,14 @@
 # Generated from conf/ by `python -m pipeline.config`; do not edit by hand.
 data:
   source: synthetic
-  raw_dir: data/raw/synthetic
-  info_csv: data/raw/synthetic/info.csv
-  zip: null
+  synthesize:
+  - synthetic
+  extract: []
+  archive_dir: null
+  archive: null
+  extract_dir: null
+  raw_dir: data/synthetic
+  info_csv: data/synthetic/info.csv
   fps: 60
   unseen_style: Speech
   styles:
@@ -26,6 +31,7 @@ data:
   - Still
   - Threatening
   - Tired
+  heldout_takes: null
   max_audio_shortfall_s: 0.5
   max_offset_diff_cm: 0.001
 synth:
@@ -805,6 +811,8 @@ stats:
     tolerance: 2.0
 seed: 1234
 paths:
+  raw: data/raw
+  synthetic: data/synthetic
   processed: data/processed
   models: models
   outputs: outputs

@@ -15,6 +15,8 @@ defaults:
 
 seed: 1234
 paths:
+  raw: data/raw                  # the user's data: read-only to every stage (pipeline/io.py refuses writes)
+  synthetic: data/synthetic      # the synthetic corpus, written by the `synthesize` stage only
   processed: data/processed
   models: models
   outputs: outputs

@@ -37,6 +37,10 @@ def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = 
         raise UserError(f"overrides must look like key=value, got {bad[0]!r}")
     if overrides:
         cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+    # Every stage loads its params here: from now on its writes refuse the user's data folders.
+    from pipeline.io import protect, raw_data_folders
+
+    protect(raw_data_folders(OmegaConf.to_container(cfg, resolve=True)))  # type: ignore[arg-type]
     return cfg  # type: ignore[return-value]
 
 

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from pipeline.cli import entry_point
 from pipeline.config import load_params
+from pipeline.data.splits import takes_table
 from pipeline.data.windows import Batch, FeatureStore, WindowSampler, load_features, select_clips
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
@@ -371,6 +372,8 @@ def _finish(cfg: Mapping[str, Any], variant: str, out: Path, model: ZeroEGGS, lo
     with atomic_path(out / "stats.npz") as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **store.stats)
+    with atomic_path(out / "takes.csv") as tmp:  # what this model trained on and held out
+        takes_table(store.clips, exclude).to_csv(tmp, index=False)
     columns = ["iter", "loss", "lr", "kl", "kl_weight", "std_match", *TERMS]
     with atomic_path(out / "plots" / "loss.csv") as tmp:
         lines = [",".join(columns)] + [",".join(f"{h.get(c, float('nan')):.6g}" for c in columns) for h in history]

@@ -57,7 +57,7 @@ def repro(tmp_path_factory) -> Repro:
 
 def test_every_stage_produced_its_outputs(repro: Repro) -> None:
     root = repro.path
-    assert (root / "data/raw/synthetic/info.csv").is_file()
+    assert (root / "data/synthetic/info.csv").is_file()
     assert (root / "data/processed/manifest.csv").is_file()
     for name in ("anim.npy", "audio.npy", "clips.csv", "stats.npz", "skeleton.json"):
         assert (root / "data/processed/features" / name).is_file()

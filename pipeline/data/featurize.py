@@ -56,38 +56,60 @@ def clip_name(take: str, mirrored: bool, speed: float) -> str:
     return f"{_base_name(take)}{'_mirror' if mirrored else ''}_x_{ratio}"
 
 
+def _release_mirror(row: Mapping[str, Any]) -> str | None:
+    """The release's mirrored BVH of a manifest row (ingest's `mirror` = `release`), or None to self-mirror."""
+    if row.get("mirror") == "release" and isinstance(row.get("mirror_bvh"), str) and row["mirror_bvh"]:
+        return row["mirror_bvh"]
+    return None
+
+
 def take_clips(row: Mapping[str, Any], cfg: Mapping[str, Any]) -> list[Clip]:
-    """All feature clips of one take: speed ratios x (original, mirrored)."""
+    """All feature clips of one take: speed ratios x (original, mirrored).
+
+    The mirrored copy is the release's own mirror take where ingest found one, else this take mirrored
+    here; either way each BVH's own bone offsets go into its features.
+    """
     fps = float(cfg["data"]["fps"])
     acfg = cfg["audio"]
     fcfg = cfg["features"]
-    bvh = bvh_mod.read_bvh(row["bvh"])
     sr = int(acfg["sample_rate"])
     wave = audio_mod.load_audio(row["wav"], sr)
     ratios = [1.0] + [float(r) for r in fcfg["speed_ratios"] if float(r) != 1.0]
+    release_mirror = _release_mirror(row)
+    sources = [(bvh_mod.read_bvh(row["bvh"]), False)]
+    if fcfg["mirror"] and release_mirror is not None:
+        sources.append((bvh_mod.read_bvh(release_mirror), True))
     out: list[Clip] = []
     for ratio in ratios:
         if ratio == 1.0:
-            b, w = bvh, wave
+            w = wave
         else:
             import librosa
 
-            # A copy `ratio` times as long: motion resampled to fps * ratio and played back at fps,
-            # audio resampled the same way (pitch shifts with it, as in the authors' augmentation).
-            b = bvh_mod.resample(bvh, fps * ratio)
-            b.frame_time = 1.0 / fps
             w = librosa.resample(wave, orig_sr=sr, target_sr=int(round(sr * ratio)), res_type="soxr_hq")
-        quats, positions = bvh_mod.bvh_to_local(b)
-        speech = audio_mod.speech_features(w, sr, acfg, n_frames=quats.shape[0], fps=fps)
-        variants = [False, True] if fcfg["mirror"] else [False]
-        for mirrored in variants:
-            q, p = mirror(quats, positions, b.names) if mirrored else (quats, positions)
-            f = extract(q, p, b.parents, b.names, 1.0 / fps, spine_joint=fcfg["spine_joint"],
-                        head_joint=fcfg["head_joint"], gaze_distance=float(fcfg["gaze_distance"]))
-            meta = {"clip": clip_name(row["take"], mirrored, ratio), "take": row["take"], "style": row["style"],
-                    "mirror": mirrored, "speed": ratio, "split": row["split"]}
-            out.append(Clip(meta, f.anim.astype(np.float32), speech, f.root_pos.astype(np.float32),
-                            f.root_rot.astype(np.float32)))
+        for bvh, is_mirror_take in sources:
+            if ratio == 1.0:
+                b = bvh
+            else:
+                # A copy `ratio` times as long: motion resampled to fps * ratio and played back at fps,
+                # audio resampled the same way (pitch shifts with it, as in the authors' augmentation).
+                b = bvh_mod.resample(bvh, fps * ratio)
+                b.frame_time = 1.0 / fps
+            quats, positions = bvh_mod.bvh_to_local(b)
+            speech = audio_mod.speech_features(w, sr, acfg, n_frames=quats.shape[0], fps=fps)
+            if is_mirror_take:
+                variants = [(True, quats, positions)]
+            else:
+                variants = [(False, quats, positions)]
+                if fcfg["mirror"] and release_mirror is None:
+                    variants.append((True, *mirror(quats, positions, b.names)))
+            for mirrored, q, p in variants:
+                f = extract(q, p, b.parents, b.names, 1.0 / fps, spine_joint=fcfg["spine_joint"],
+                            head_joint=fcfg["head_joint"], gaze_distance=float(fcfg["gaze_distance"]))
+                meta = {"clip": clip_name(row["take"], mirrored, ratio), "take": row["take"], "style": row["style"],
+                        "mirror": mirrored, "speed": ratio, "split": row["split"]}
+                out.append(Clip(meta, f.anim.astype(np.float32), speech, f.root_pos.astype(np.float32),
+                                f.root_rot.astype(np.float32)))
     return out
 
 

@@ -1,7 +1,8 @@
 """The synthetic corpus (`synthesize` stage): speech-like audio and 75-joint gesture motion timed to it.
 
-`python -m pipeline.data.synthetic [key=value ...]` reads params.yaml (`synth`, `data.raw_dir`,
-`data.styles`, `seed`) and writes, atomically, `data/raw/synthetic/`: `NNN_Style_K_x_1_0.bvh` (60 fps) and
+`python -m pipeline.data.synthetic [key=value ...]` reads params.yaml (`synth`, `paths.synthetic`,
+`data.styles`, `seed`) and writes, atomically, `paths.synthetic` (`data/synthetic/`, its only output; the
+user's data under `data/raw/` is never touched): `NNN_Style_K_x_1_0.bvh` (60 fps) and
 `.wav` (48 kHz mono, 16 bit) pairs, `info.csv` (the real dataset's columns that matter) and
 `style_params.json` (every generator parameter per style and per take, the stroke times and the measured
 hand height, spread and sway of every take, so that evaluation can check that generated motion follows them).
@@ -722,12 +723,12 @@ def _container(cfg: DictConfig | Mapping[str, Any]) -> dict[str, Any]:
 
 
 def run(cfg: DictConfig) -> Path:
-    """Generate the corpus that `cfg` (params.yaml layout) describes into data.raw_dir, atomically."""
+    """Generate the corpus that `cfg` (params.yaml layout) describes into paths.synthetic, atomically."""
     if "synth" not in cfg or not cfg.synth or "styles" not in cfg.synth:
         raise UserError("params have no `synth` settings (compose conf/synth/ci.yaml into params.yaml)")
     synth = _container(cfg.synth)
     check_settings(synth)
-    out = Path(cfg.data.raw_dir)
+    out = Path(cfg.paths.synthetic)
     styles = list(cfg.data.styles)
     fps = float(cfg.data.get("fps", 60))
     with atomic_dir(out) as tmp:

@@ -70,7 +70,7 @@ def _build(clean: Path, info: Path, **kw) -> pd.DataFrame:
 
 
 def _cfg(clean: Path, info: Path, processed: Path, **data) -> dict:
-    return {"data": {"raw_dir": str(clean), "info_csv": str(info), "zip": None, "fps": FPS, "styles": STYLES,
+    return {"data": {"raw_dir": str(clean), "info_csv": str(info), "fps": FPS, "styles": STYLES,
                      "max_audio_shortfall_s": 0.5, "max_offset_diff_cm": 1e-3} | data,
             "paths": {"processed": str(processed)}}
 
@@ -79,7 +79,7 @@ def test_valid_corpus_gives_the_manifest(tmp_path: Path) -> None:
     clean, info = make_corpus(tmp_path)
     processed = tmp_path / "processed"
     table = ingest.run(_cfg(clean, info, processed))
-    manifest = pd.read_csv(processed / "manifest.csv")
+    manifest = pd.read_csv(processed / "manifest.csv", keep_default_na=False)
     assert list(manifest.columns) == ingest.MANIFEST_COLUMNS
     pd.testing.assert_frame_equal(manifest, table, check_dtype=False)
     assert list(manifest["take"]) == [t[0] for t in TAKES]  # mirrored rows skipped, order kept
@@ -248,77 +248,3 @@ def test_cli_reports_one_line_and_exit_status_2(tmp_path: Path) -> None:
     assert len(lines) == 1 and str(bad) in lines[0], result.stderr
     assert "Traceback" not in result.stderr
     assert not (processed / "manifest.csv").exists()
-
-
-# ------------------------------------------------------------------------------------------ split zip
-needs_zip = pytest.mark.skipif(shutil.which("zip") is None, reason="Info-ZIP `zip` not installed (apt-get install zip)")
-
-
-def _split_zip(src_root: Path, out_dir: Path, *flags: str) -> Path:
-    """Archive `src_root/Zeggs_data/` as Zeggs_data.zip split into 64 kB parts (.z01, .z02, ...)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    archive = out_dir / "Zeggs_data.zip"
-    subprocess.run(["zip", "-q", "-r", "-s", "64k", *flags, str(archive), "Zeggs_data"], cwd=src_root, check=True)
-    return archive
-
-
-@needs_zip
-@pytest.mark.parametrize("flags", [(), ("-0",)], ids=["deflate", "stored"])
-def test_split_zip_is_extracted_and_ingested(tmp_path: Path, flags: tuple[str, ...]) -> None:
-    src = tmp_path / "src"
-    clean, info = make_corpus(src / "Zeggs_data")
-    (src / "Zeggs_data" / "README.txt").write_text("outside clean/: not extracted\n")
-    archive = _split_zip(src, tmp_path / "download", *flags)
-    parts = sorted(archive.parent.iterdir())
-    assert len(parts) >= 3 and archive.with_suffix(".z02").exists()  # really spanned
-    raw = tmp_path / "raw" / "clean"
-    table = ingest.run(_cfg(raw, info, tmp_path / "processed", zip=str(archive)))
-    assert len(table) == len(TAKES)
-    assert sorted(p.name for p in raw.iterdir()) == sorted(p.name for p in clean.iterdir())
-    for path in clean.iterdir():
-        assert (raw / path.name).read_bytes() == path.read_bytes()
-    # a second run finds the folder already extracted
-    mtime = (raw / "001_Neutral_0_x_1_0.wav").stat().st_mtime_ns
-    ingest.run(_cfg(raw, info, tmp_path / "processed", zip=str(archive)))
-    assert (raw / "001_Neutral_0_x_1_0.wav").stat().st_mtime_ns == mtime
-
-
-@needs_zip
-def test_damaged_or_missing_parts(tmp_path: Path) -> None:
-    src = tmp_path / "src"
-    _, info = make_corpus(src / "Zeggs_data")
-    archive = _split_zip(src, tmp_path / "download")
-    z02 = archive.with_suffix(".z02")
-    data = bytearray(z02.read_bytes())
-    data[len(data) // 2: len(data) // 2 + 64] = bytes(64)  # zeroed block inside a compressed entry
-    z02.write_bytes(bytes(data))
-    raw = tmp_path / "raw" / "clean"
-    _expect_error(raw, info, archive, "CRC|corrupt|local header", tmp_path, zip=str(archive))
-    assert not raw.exists()  # nothing half-extracted
-    z02.unlink()  # now .z01 only: the archive says it has more parts
-    _expect_error(raw, info, archive, "parts", tmp_path, zip=str(archive))
-    assert not raw.exists()
-
-
-@needs_zip
-def test_archive_without_clean_folder(tmp_path: Path) -> None:
-    src = tmp_path / "src" / "Zeggs_data"
-    src.mkdir(parents=True)
-    (src / "notes.txt").write_text("x" * 1000)
-    archive = _split_zip(tmp_path / "src", tmp_path / "download")
-    with pytest.raises(UserError, match="no clean/ folder"):
-        ingest.extract_clean(archive, tmp_path / "raw")
-
-
-@needs_zip
-def test_extract_only_cli(tmp_path: Path) -> None:
-    src = tmp_path / "src"
-    clean, info = make_corpus(src / "Zeggs_data")
-    archive = _split_zip(src, tmp_path / "download")
-    raw = tmp_path / "raw" / "clean"
-    result = _run_cli(tmp_path, "--extract-only", f"data.zip={archive}", f"data.raw_dir={raw}")
-    assert result.returncode == 0, result.stderr
-    assert sorted(p.name for p in raw.iterdir()) == sorted(p.name for p in clean.iterdir())
-    assert not (tmp_path / "data").exists()  # no manifest: extraction only
-    result = _run_cli(tmp_path, "--extract-only", f"data.raw_dir={raw}")
-    assert result.returncode == 2 and "needs data.zip" in result.stderr

@@ -29,7 +29,7 @@ FPS = 60.0
 def _cfg(out: Path, styles=STYLES, takes: int = 2, seconds: float = SECONDS, extra=()):
     cfg = compose(["synth=ci"])
     cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([
-        f"data.raw_dir={out}", f"synth.takes_per_style={takes}", f"synth.take_seconds=[{seconds},{seconds}]",
+        f"paths.synthetic={out}", f"synth.takes_per_style={takes}", f"synth.take_seconds=[{seconds},{seconds}]",
         *extra]))
     cfg.data.styles = list(styles)
     return cfg
@@ -277,7 +277,8 @@ def test_unknown_style_and_missing_settings_are_user_errors(tmp_path):
     del stale.synth.motion["loop_width"]
     with pytest.raises(UserError, match="loop_width"):
         syn.run(stale)
-    empty = OmegaConf.create({"seed": 1, "synth": {}, "data": {"raw_dir": str(tmp_path / "y"), "styles": ["Neutral"]}})
+    empty = OmegaConf.create({"seed": 1, "synth": {}, "paths": {"synthetic": str(tmp_path / "y")},
+                            "data": {"styles": ["Neutral"]}})
     with pytest.raises(UserError, match="synth"):
         syn.run(empty)
 
