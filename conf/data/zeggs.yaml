@@ -25,3 +25,8 @@ heldout_takes: [005_Neutral_4, 010_Sad_4, 015_Happy_4, 020_Relaxed_4, 025_Old_4,
 # imply bone lengths differing by up to about 0.5 cm, so takes keep their own offsets within this tolerance.
 max_audio_shortfall_s: 0.5
 max_offset_diff_cm: 1.0
+# `python -m pipeline.data.replica OUT`: a stand-in of the release from the synthetic generator (every take,
+# a few seconds long; session 2's bones longer than session 1's by up to session_offset_cm).
+replica:
+  take_seconds: [4.0, 5.0]
+  session_offset_cm: 0.5

@@ -645,6 +645,19 @@ def _plain(x: Any) -> Any:
     return x
 
 
+def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapping[str, Any], seed: int,
+                    number: int, fps: float) -> tuple[dict[str, Any], np.ndarray, SpeechEvents, "Take"]:
+    """One take numbered `number`: its jittered parameters, speech wave, speech events and motion."""
+    prng = take_rng(seed, number, 0)
+    seconds = round(float(prng.uniform(*synth["take_seconds"])), 3)
+    params = take_params(style_params, synth["jitter"], prng)
+    n_frames = int(round(seconds * fps))
+    wave, events = synthesize_speech(n_frames / fps, take_rng(seed, number, 1), int(synth["sample_rate"]),
+                                     synth["speech"])
+    take = generate_motion(skel, params, events, n_frames, fps, synth["motion"], take_rng(seed, number, 2))
+    return params, wave, events, take
+
+
 def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[str], seed: int, fps: float) -> None:
     """Write the whole corpus into the (empty) folder `out_dir`."""
     table = style_table(synth, styles)
@@ -659,12 +672,8 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
     plan = [(style, k) for style in styles for k in range(n_takes)]
     for number, (style, k) in enumerate(tqdm(plan, desc="synthesize", unit="take", disable=None), start=1):
         name = f"{number:03d}_{style}_{k}_x_1_0"
-        prng = take_rng(seed, number, 0)
-        seconds = round(float(prng.uniform(*synth["take_seconds"])), 3)
-        params = take_params(table[style], synth["jitter"], prng)
-        n_frames = int(round(seconds * fps))
-        wave, events = synthesize_speech(n_frames / fps, take_rng(seed, number, 1), sr, synth["speech"])
-        take = generate_motion(skel, params, events, n_frames, fps, motion, take_rng(seed, number, 2))
+        params, wave, events, take = synthesize_take(skel, table[style], synth, seed, number, fps)
+        n_frames = take.quats.shape[0]
         bvh = local_to_bvh(skel.names, skel.parents, skel.offsets, take.quats, take.positions, 1.0 / fps)
         write_bvh(out_dir / f"{name}.bvh", bvh)
         sf.write(out_dir / f"{name}.wav", wave, sr, subtype="PCM_16")
