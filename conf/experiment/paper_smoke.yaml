@@ -1,0 +1,21 @@
+# @package _global_
+# The paper experiment (conf/experiment/paper.yaml: data=zeggs, the paper's model, loss and generation) at
+# CPU-test scale: the same code paths, a few iterations on small batches and windows. It runs on the replica
+#   python -m pipeline.data.replica data/raw/zeggs && dvc exp run -S experiment=paper_smoke
+# in a few minutes (tests/test_realdata_e2e.py).
+defaults:
+  - paper
+  - _self_
+train:
+  iters: 4
+  batch_size: 2
+  window: 32
+  style_min: 64
+  style_max: 96
+  log_every: 1
+  checkpoint_every: 2
+  kl:
+    center: 2
+  eval:
+    batches: 1
+    batch_size: 2
