@@ -19,3 +19,9 @@ train:
   eval:
     batches: 1
     batch_size: 2
+# The replica's takes are 4-5 s long: windows that fit them.
+generate:
+  label_window: 128
+evaluate:
+  figures:
+    pca_window_s: 2.0

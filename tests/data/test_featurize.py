@@ -153,3 +153,37 @@ def test_unknown_audio_std_is_refused_before_any_work(corpus, monkeypatch) -> No
     with pytest.raises(UserError, match="features.audio_std must be pooled or per_dim, got 'bins'"):
         featurize.build(cfg, manifest, out)
     assert not out.exists()
+
+
+def test_release_mirror_take_and_own_offsets_are_used(tmp_path) -> None:
+    """A take whose manifest row names the release's mirror take gets that file's features as its mirrored
+    clip (not a mirror made here); a take with other bone offsets keeps them in its features."""
+    from pipeline.motion.features import extract
+
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    row = write_take(raw, "001_Happy_0_x_1_0", 2.0, 0)
+    other = write_take(raw, "002_Happy_1_x_1_0", 2.0, 0)  # the same motion on a longer-armed skeleton
+    longer = read_bvh(other["bvh"])
+    longer.offsets = np.asarray(longer.offsets).copy()
+    longer.offsets[7, 0] += 0.4  # LeftHand
+    write_bvh(other["bvh"], longer)
+    mirror_take = write_take(raw, "001_Happy_0_mirror_x_1_0", 2.0, 7)  # any motion: it must be this one's
+    row.update(mirror="release", mirror_bvh=mirror_take["bvh"])
+    other.update(mirror="self", mirror_bvh="")
+    pd.DataFrame([row, other]).to_csv(tmp_path / "manifest.csv", index=False)
+    cfg = OmegaConf.to_container(compose(["features.workers=1"]), resolve=True)
+    cfg["features"]["stats_trim"] = 2
+    table = featurize.build(cfg, tmp_path / "manifest.csv", tmp_path / "features")
+    anim = np.load(tmp_path / "features" / "anim.npy")
+    f = cfg["features"]
+    b = read_bvh(mirror_take["bvh"])
+    q, p = bvh_to_local(b)
+    expected = extract(q, p, b.parents, b.names, 1 / 60, spine_joint=f["spine_joint"], head_joint=f["head_joint"],
+                       gaze_distance=float(f["gaze_distance"])).anim
+    m = table.set_index("clip").loc["001_Happy_0_mirror_x_1_0"]
+    np.testing.assert_allclose(anim[m.start:m.stop], expected, atol=1e-5)
+    a, o = (table.set_index("clip").loc[c] for c in ("001_Happy_0_x_1_0", "002_Happy_1_x_1_0"))
+    lpos = block_slices(len(NAMES))["lpos"]
+    diff = anim[o.start:o.stop, lpos] - anim[a.start:a.stop, lpos]
+    assert np.abs(diff).max() > 0.3  # the LeftHand's own offset moved its local position

@@ -248,3 +248,82 @@ def test_cli_reports_one_line_and_exit_status_2(tmp_path: Path) -> None:
     assert len(lines) == 1 and str(bad) in lines[0], result.stderr
     assert "Traceback" not in result.stderr
     assert not (processed / "manifest.csv").exists()
+
+
+# ------------------------------------------------------------------------------------------ damaged info.csv
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_truncated_or_bit_flipped_info_csv_is_a_user_error(tmp_path_factory, data) -> None:
+    root = tmp_path_factory.mktemp("info")
+    clean, info = make_corpus(root)
+    blob = bytearray(info.read_bytes())
+    if data.draw(st.booleans(), label="truncate"):
+        blob = blob[: data.draw(st.integers(0, len(blob) - 1), label="keep")]
+    else:
+        for _ in range(data.draw(st.integers(1, 6), label="flips")):
+            at = data.draw(st.integers(0, len(blob) - 1), label="at")
+            blob[at] ^= 1 << data.draw(st.integers(0, 7), label="bit")
+    info.write_bytes(bytes(blob))
+    try:
+        _build(clean, info)
+    except UserError as err:
+        assert "\n" not in str(err) and (str(info) in str(err) or str(clean) in str(err)), str(err)
+
+
+def test_per_take_offsets_within_tolerance_are_kept_and_reported(tmp_path: Path) -> None:
+    clean, info = make_corpus(tmp_path)
+    path = clean / "003_Angry_0_x_1_0.bvh"
+    bvh = read_bvh(path)
+    bvh.offsets = np.asarray(bvh.offsets) + np.array([[0, 0, 0], [0, 0.3, 0], [0, 0, 0], [-0.2, 0, 0]])
+    write_bvh(path, bvh)
+    table, spread = ingest.validate_takes(clean, info, STYLES, FPS, 0.5, 0.5)
+    assert len(table) == len(TAKES)
+    assert dict(zip(spread["joint"], spread["spread_cm"])) == pytest.approx(
+        {"Hips": 0.0, "Spine": 0.3, "Head": 0.0, "RightArm": 0.2})
+    np.testing.assert_allclose(read_bvh(table["bvh"][2]).offsets[1], [0, 10.8, 0])  # its own offsets, untouched
+    with pytest.raises(UserError, match=r"joint Spine OFFSET differs by 0.3 cm .*max_offset_diff_cm = 0.1"):
+        ingest.validate_takes(clean, info, STYLES, FPS, 0.5, 0.1)
+
+
+@pytest.mark.parametrize("change", ["names", "parents", "channels"])
+def test_a_different_skeleton_is_refused_at_any_tolerance(tmp_path: Path, change: str) -> None:
+    clean, info = make_corpus(tmp_path)
+    path = clean / "003_Angry_0_x_1_0.bvh"
+    bvh = read_bvh(path)
+    if change == "names":
+        bvh.names = ["Hips", "Spine", "Head", "LeftArm"]
+    elif change == "parents":
+        bvh.parents = np.array([-1, 0, 1, 2])
+    else:
+        bvh.channels = [bvh.channels[0]] + [["Xrotation", "Yrotation", "Zrotation"]] * 3
+    write_bvh(path, bvh)
+    with pytest.raises(UserError, match="skeleton differs") as err:
+        ingest.validate_takes(clean, info, STYLES, FPS, 0.5, 100.0)
+    assert str(path) in str(err.value)
+
+
+def test_release_mirror_takes_are_used_where_present(tmp_path: Path) -> None:
+    from pipeline.motion.mirror import mirror
+    from pipeline.motion.bvh import bvh_to_local, local_to_bvh
+
+    clean, info = make_corpus(tmp_path)
+    src = read_bvh(clean / "001_Neutral_0_x_1_0.bvh")
+    q, p = bvh_to_local(src)
+    mq, mp = mirror(q, p, src.names)
+    write_bvh(clean / "001_Neutral_0_mirror_x_1_0.bvh", local_to_bvh(src.names, src.parents, src.offsets, mq, mp,
+                                                                      src.frame_time))
+    table = _build(clean, info)
+    assert table["mirror"].tolist() == ["release", "self", "self", "self"]
+    assert Path(table["mirror_bvh"][0]).name == "001_Neutral_0_mirror_x_1_0.bvh" and table["mirror_bvh"][1] == ""
+
+
+def test_heldout_takes_override_the_validation_flags(tmp_path: Path) -> None:
+    clean, info = make_corpus(tmp_path)
+    table = _build(clean, info, heldout_takes=["003_Angry_0"])
+    assert table["split"].tolist() == ["train", "train", "heldout", "train"]
+    with pytest.raises(UserError, match="heldout_takes names 999_Old_0"):
+        _build(clean, info, heldout_takes=["999_Old_0"])

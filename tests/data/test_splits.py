@@ -41,3 +41,22 @@ def test_takes_table_per_variant() -> None:
     assert all_.values.tolist() == [["a", "X", "train"], ["b", "Y", "validation"], ["c", "Speech", "train"],
                                     ["d", "Speech", "validation"]]
     assert takes_table(clips, ["Speech"])["take"].tolist() == ["a", "b"]
+
+
+def test_each_model_folder_lists_the_takes_it_used(tmp_path: Path) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_train import FAST
+    from model_takes import make_features_dir
+
+    from pipeline.train import train
+
+    features = make_features_dir(tmp_path / "features", frames=200)
+    clips = pd.read_csv(features / "clips.csv")
+    for variant, excluded in (("all", []), ("no_oration", ["Speech"])):
+        train(compose([f"train.features_dir={features}", *FAST, "train.iters=1"]), variant, tmp_path / variant)
+        takes = pd.read_csv(tmp_path / variant / "takes.csv")
+        pd.testing.assert_frame_equal(takes, takes_table(clips, excluded))
+        assert set(takes["split"]) <= {"train", "validation"} and not set(excluded) & set(takes["style"])
+    assert "Speech" in set(clips["style"])  # so no_oration really left takes out
