@@ -38,10 +38,8 @@ def run_repro(repo: Path, env: dict) -> Repro:
     return Repro(repo, env)
 
 
-@pytest.fixture(scope="module")
-def repro(tmp_path_factory) -> Repro:
-    """A copy of the working tree (what a fresh clone holds), with `dvc repro` run in it."""
-    repo = tmp_path_factory.mktemp("clone")
+def fresh_clone(repo: Path) -> dict:
+    """Copy the working tree into `repo` as a fresh clone holds it, git-initialised; the environment to run in."""
     for rel in _tracked_files():
         dest = repo / rel
         dest.parent.mkdir(parents=True, exist_ok=True)
@@ -52,7 +50,14 @@ def repro(tmp_path_factory) -> Repro:
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
         subprocess.run(cmd, cwd=repo, check=True, env=env)
-    return run_repro(repo, env)
+    return env
+
+
+@pytest.fixture(scope="module")
+def repro(tmp_path_factory) -> Repro:
+    """A copy of the working tree (what a fresh clone holds), with `dvc repro` run in it."""
+    repo = tmp_path_factory.mktemp("clone")
+    return run_repro(repo, fresh_clone(repo))
 
 
 def test_every_stage_produced_its_outputs(repro: Repro) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -15,7 +14,7 @@ import pytest
 import yaml
 
 from pipeline.config import ROOT
-from tests.test_pipeline_e2e import _tracked_files
+from tests.test_pipeline_e2e import fresh_clone
 
 pytestmark = pytest.mark.slow
 
@@ -29,20 +28,6 @@ def checksums(folder: Path) -> dict[str, str]:
     return out
 
 
-def fresh_copy(dest: Path) -> dict:
-    """A git-initialised copy of the working tree (what a fresh clone holds); the environment to run it in."""
-    for rel in _tracked_files():
-        target = dest / rel
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(ROOT / rel, target)
-    env = {**os.environ, "GIT_AUTHOR_NAME": "ci", "GIT_AUTHOR_EMAIL": "ci@localhost",
-           "GIT_COMMITTER_NAME": "ci", "GIT_COMMITTER_EMAIL": "ci@localhost",
-           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
-    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
-        subprocess.run(cmd, cwd=dest, check=True, env=env)
-    return env
-
-
 def _run(cmd: list[str], repo: Path, env: dict, log: str) -> None:
     run = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True)
     (repo / log).write_text(run.stdout + run.stderr)
@@ -52,7 +37,7 @@ def _run(cmd: list[str], repo: Path, env: dict, log: str) -> None:
 @pytest.mark.skipif(shutil.which("zip") is None, reason="Info-ZIP `zip` not installed (apt-get install zip)")
 def test_paper_smoke_on_the_zipped_replica(tmp_path: Path) -> None:
     repo = tmp_path / "clone"
-    env = fresh_copy(repo)
+    env = fresh_clone(repo)
     raw = repo / "data" / "raw" / "zeggs"
     _run([sys.executable, "-m", "pipeline.data.replica", str(raw.relative_to(repo))], repo, env, "replica.log")
     assert sorted(p.name for p in raw.iterdir()) == ["Zeggs_data.z01", "Zeggs_data.z02", "Zeggs_data.zip", "info.csv"]

@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from pipeline.cli import entry_point
 from pipeline.config import compose
-from pipeline.data.synthetic import check_settings, style_table, synthesize_take
+from pipeline.data.synthetic import check_settings, style_table, synthesize_take, timecode
 from pipeline.data.zeggs_skeleton import standing_hips_height, zeggs_skeleton
 from pipeline.errors import UserError
 from pipeline.io import atomic_dir, check_writable
@@ -54,15 +54,6 @@ _DAY_START_S = 9 * 3600.0
 def release_takes() -> pd.DataFrame:
     """The release's 67 takes: take (NNN_Style_K), style, capture_session, validation (TRUE/FALSE)."""
     return pd.read_csv(TAKES_CSV, comment="#", dtype=str, keep_default_na=False)
-
-
-def timecode(seconds: float, rate: int) -> str:
-    """HH:MM:SS:FF (FF: frames at `rate`), as in the release's info.csv."""
-    frames = int(round(seconds * rate))
-    ss, ff = divmod(frames, rate)
-    mm, ss = divmod(ss, 60)
-    hh, mm = divmod(mm, 60)
-    return f"{hh:02d}:{mm:02d}:{ss:02d}:{ff:02d}"
 
 
 def session_skeleton(base: Skeleton, offset_cm: float) -> Skeleton:

@@ -623,7 +623,7 @@ def take_rng(seed: int, number: int, stream: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(number), int(stream)])
 
 
-def _timecode(seconds: float, rate: int) -> str:
+def timecode(seconds: float, rate: int) -> str:
     """HH:MM:SS:FF as in the dataset's info.csv (FF: frames at `rate`)."""
     frames = int(round(seconds * rate))
     ss, ff = divmod(frames, rate)
@@ -680,12 +680,12 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
         validation = k >= n_takes - n_held
         rows.append({
             "audio_filename": f"{name}.wav",
-            "audio_start_time": _timecode(0.0, 30),
-            "audio_end_time": _timecode(wave.size / sr, 30),
-            "audio_duration": _timecode(wave.size / sr, 30),
-            "anim_start_time": _timecode(0.0, 60),
-            "anim_end_time": _timecode(n_frames / fps, 60),
-            "anim_duration": _timecode(n_frames / fps, 60),
+            "audio_start_time": timecode(0.0, 30),
+            "audio_end_time": timecode(wave.size / sr, 30),
+            "audio_duration": timecode(wave.size / sr, 30),
+            "anim_start_time": timecode(0.0, 60),
+            "anim_end_time": timecode(n_frames / fps, 60),
+            "anim_duration": timecode(n_frames / fps, 60),
             "style": style,
             "capture_session": 1,
             "anim_bvh": f"{name}.bvh",

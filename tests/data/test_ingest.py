@@ -11,6 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import soundfile as sf
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from pipeline.data import ingest
 from pipeline.errors import UserError
@@ -251,8 +253,15 @@ def test_cli_reports_one_line_and_exit_status_2(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------------------ damaged info.csv
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
+def damage(blob: bytes, data: st.DataObject) -> bytes:
+    """`blob` cut short or with a few bits flipped, as hypothesis draws."""
+    out = bytearray(blob)
+    if data.draw(st.booleans(), label="truncate"):
+        return bytes(out[: data.draw(st.integers(0, len(out) - 1), label="keep")])
+    for _ in range(data.draw(st.integers(1, 8), label="flips")):
+        at = data.draw(st.integers(0, len(out) - 1), label="at")
+        out[at] ^= 1 << data.draw(st.integers(0, 7), label="bit")
+    return bytes(out)
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -260,14 +269,7 @@ from hypothesis import strategies as st  # noqa: E402
 def test_truncated_or_bit_flipped_info_csv_is_a_user_error(tmp_path_factory, data) -> None:
     root = tmp_path_factory.mktemp("info")
     clean, info = make_corpus(root)
-    blob = bytearray(info.read_bytes())
-    if data.draw(st.booleans(), label="truncate"):
-        blob = blob[: data.draw(st.integers(0, len(blob) - 1), label="keep")]
-    else:
-        for _ in range(data.draw(st.integers(1, 6), label="flips")):
-            at = data.draw(st.integers(0, len(blob) - 1), label="at")
-            blob[at] ^= 1 << data.draw(st.integers(0, 7), label="bit")
-    info.write_bytes(bytes(blob))
+    info.write_bytes(damage(info.read_bytes(), data))
     try:
         _build(clean, info)
     except UserError as err:

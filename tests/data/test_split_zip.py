@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from pipeline.data import split_zip
 from pipeline.errors import UserError
-from tests.data.test_ingest import TAKES, make_corpus
+from tests.data.test_ingest import TAKES, damage, make_corpus
 
 ROOT = Path(__file__).resolve().parents[2]
 needs_zip = pytest.mark.skipif(shutil.which("zip") is None, reason="Info-ZIP `zip` not installed (apt-get install zip)")
@@ -143,14 +143,7 @@ def test_truncated_or_bit_flipped_archive_is_a_user_error(small_split, tmp_path_
     work = tmp_path_factory.mktemp("damaged")
     name = data.draw(st.sampled_from(sorted(small_split)), label="part")
     parts = dict(small_split)
-    blob = bytearray(parts[name])
-    if data.draw(st.booleans(), label="truncate"):
-        blob = blob[: data.draw(st.integers(0, len(blob) - 1), label="keep")]
-    else:
-        for _ in range(data.draw(st.integers(1, 8), label="flips")):
-            at = data.draw(st.integers(0, len(blob) - 1), label="at")
-            blob[at] ^= 1 << data.draw(st.integers(0, 7), label="bit")
-    parts[name] = bytes(blob)
+    parts[name] = damage(parts[name], data)
     for part, content in parts.items():
         (work / part).write_bytes(content)
     dest = work / "extracted" / "clean"
