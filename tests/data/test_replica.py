@@ -92,7 +92,8 @@ def _stage(module: str, cwd: Path) -> None:
 @needs_zip
 @pytest.mark.parametrize("data", ["zeggs", pytest.param("zeggs_clean", marks=pytest.mark.slow)])
 def test_data_stages_leave_the_users_folder_byte_identical(zipped: Path, tmp_path: Path, data: str) -> None:
-    """extract (data=zeggs), ingest and features on a real-layout folder: it is byte-identical afterwards."""
+    """extract and ingest (data=zeggs), ingest and features (data=zeggs_clean) on a real-layout folder: it is
+    byte-identical afterwards."""
     from pipeline.config import write_params
 
     raw = tmp_path / "data" / "raw" / "zeggs"
@@ -103,10 +104,17 @@ def test_data_stages_leave_the_users_folder_byte_identical(zipped: Path, tmp_pat
             part.unlink()
     write_params(tmp_path / "params.yaml", [f"data={data}", "features.workers=1"])
     before = _checksums(raw)
-    for module in (["pipeline.data.split_zip"] if data == "zeggs" else []) + ["pipeline.data.ingest",
-                                                                             "pipeline.data.featurize"]:
+    # the fast variant stops after ingest (the features stage, like every later one, only reads the takes; the
+    # slow variant and tests/test_realdata_e2e.py run it and the rest of the pipeline)
+    stages = ["pipeline.data.split_zip", "pipeline.data.ingest"] if data == "zeggs" else [
+        "pipeline.data.ingest", "pipeline.data.featurize"]
+    for module in stages:
         _stage(module, tmp_path)
     assert _checksums(raw) == before
+    manifest = pd.read_csv(tmp_path / "data" / "processed" / "manifest.csv")
+    assert len(manifest) == 67 and set(manifest["mirror"]) == {"release"}
+    if "pipeline.data.featurize" not in stages:
+        return
     clips = pd.read_csv(tmp_path / "data" / "processed" / "features" / "clips.csv")
     speeds = {1.0, *compose([f"data={data}"]).features.speed_ratios}
     assert len(clips) == 67 * 2 * len(speeds)  # every take and its mirror (the release's mirror take), each speed
