@@ -132,9 +132,12 @@ def split_archive(folder: Path, member: str, archive: Path, parts: int) -> None:
 
 
 def write_replica(out: str | Path, cfg: Mapping[str, Any], zipped: bool) -> Path:
-    """Write the replica into `out` (created, or replaced atomically); the folder."""
+    """Write the replica into `out` (a new or empty folder, filled atomically); the folder."""
     out = Path(out)
     check_writable(out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        # it may hold the real release: never replace a folder that is not empty
+        raise UserError("exists and is not empty: write the replica into a new or empty folder", out)
     with atomic_dir(out) as tmp, tempfile.TemporaryDirectory(dir=tmp.parent) as work:
         clean = (Path(work) if zipped else tmp) / "clean"
         clean.mkdir()

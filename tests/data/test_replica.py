@@ -26,6 +26,15 @@ def test_take_list_is_the_releases(official_dir: Path) -> None:
     assert list(replica.INFO_COLUMNS) == list(real.columns)
 
 
+def test_replica_never_replaces_a_folder_with_content(tmp_path: Path) -> None:
+    user = tmp_path / "zeggs"
+    user.mkdir()
+    (user / "info.csv").write_text("the real one\n")
+    with pytest.raises(replica.UserError, match="not empty"):
+        replica.write_replica(user, {}, zipped=True)
+    assert [p.name for p in user.iterdir()] == ["info.csv"] and (user / "info.csv").read_text() == "the real one\n"
+
+
 def test_session_skeleton_differs_by_the_configured_amount() -> None:
     from pipeline.data.zeggs_skeleton import zeggs_skeleton
 
