@@ -1,7 +1,8 @@
 """The synthetic corpus (`synthesize` stage): speech-like audio and 75-joint gesture motion timed to it.
 
-`python -m pipeline.data.synthetic [key=value ...]` reads params.yaml (`synth`, `data.raw_dir`,
-`data.styles`, `seed`) and writes, atomically, `data/raw/synthetic/`: `NNN_Style_K_x_1_0.bvh` (60 fps) and
+`python -m pipeline.data.synthetic [key=value ...]` reads params.yaml (`synth`, `paths.synthetic`,
+`data.styles`, `seed`) and writes, atomically, `paths.synthetic` (`data/synthetic/`, its only output; the
+user's data under `data/raw/` is never touched): `NNN_Style_K_x_1_0.bvh` (60 fps) and
 `.wav` (48 kHz mono, 16 bit) pairs, `info.csv` (the real dataset's columns that matter) and
 `style_params.json` (every generator parameter per style and per take, the stroke times and the measured
 hand height, spread and sway of every take, so that evaluation can check that generated motion follows them).
@@ -622,7 +623,7 @@ def take_rng(seed: int, number: int, stream: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(number), int(stream)])
 
 
-def _timecode(seconds: float, rate: int) -> str:
+def timecode(seconds: float, rate: int) -> str:
     """HH:MM:SS:FF as in the dataset's info.csv (FF: frames at `rate`)."""
     frames = int(round(seconds * rate))
     ss, ff = divmod(frames, rate)
@@ -644,6 +645,19 @@ def _plain(x: Any) -> Any:
     return x
 
 
+def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapping[str, Any], seed: int,
+                    number: int, fps: float) -> tuple[dict[str, Any], np.ndarray, SpeechEvents, "Take"]:
+    """One take numbered `number`: its jittered parameters, speech wave, speech events and motion."""
+    prng = take_rng(seed, number, 0)
+    seconds = round(float(prng.uniform(*synth["take_seconds"])), 3)
+    params = take_params(style_params, synth["jitter"], prng)
+    n_frames = int(round(seconds * fps))
+    wave, events = synthesize_speech(n_frames / fps, take_rng(seed, number, 1), int(synth["sample_rate"]),
+                                     synth["speech"])
+    take = generate_motion(skel, params, events, n_frames, fps, synth["motion"], take_rng(seed, number, 2))
+    return params, wave, events, take
+
+
 def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[str], seed: int, fps: float) -> None:
     """Write the whole corpus into the (empty) folder `out_dir`."""
     table = style_table(synth, styles)
@@ -658,24 +672,20 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
     plan = [(style, k) for style in styles for k in range(n_takes)]
     for number, (style, k) in enumerate(tqdm(plan, desc="synthesize", unit="take", disable=None), start=1):
         name = f"{number:03d}_{style}_{k}_x_1_0"
-        prng = take_rng(seed, number, 0)
-        seconds = round(float(prng.uniform(*synth["take_seconds"])), 3)
-        params = take_params(table[style], synth["jitter"], prng)
-        n_frames = int(round(seconds * fps))
-        wave, events = synthesize_speech(n_frames / fps, take_rng(seed, number, 1), sr, synth["speech"])
-        take = generate_motion(skel, params, events, n_frames, fps, motion, take_rng(seed, number, 2))
+        params, wave, events, take = synthesize_take(skel, table[style], synth, seed, number, fps)
+        n_frames = take.quats.shape[0]
         bvh = local_to_bvh(skel.names, skel.parents, skel.offsets, take.quats, take.positions, 1.0 / fps)
         write_bvh(out_dir / f"{name}.bvh", bvh)
         sf.write(out_dir / f"{name}.wav", wave, sr, subtype="PCM_16")
         validation = k >= n_takes - n_held
         rows.append({
             "audio_filename": f"{name}.wav",
-            "audio_start_time": _timecode(0.0, 30),
-            "audio_end_time": _timecode(wave.size / sr, 30),
-            "audio_duration": _timecode(wave.size / sr, 30),
-            "anim_start_time": _timecode(0.0, 60),
-            "anim_end_time": _timecode(n_frames / fps, 60),
-            "anim_duration": _timecode(n_frames / fps, 60),
+            "audio_start_time": timecode(0.0, 30),
+            "audio_end_time": timecode(wave.size / sr, 30),
+            "audio_duration": timecode(wave.size / sr, 30),
+            "anim_start_time": timecode(0.0, 60),
+            "anim_end_time": timecode(n_frames / fps, 60),
+            "anim_duration": timecode(n_frames / fps, 60),
             "style": style,
             "capture_session": 1,
             "anim_bvh": f"{name}.bvh",
@@ -722,12 +732,12 @@ def _container(cfg: DictConfig | Mapping[str, Any]) -> dict[str, Any]:
 
 
 def run(cfg: DictConfig) -> Path:
-    """Generate the corpus that `cfg` (params.yaml layout) describes into data.raw_dir, atomically."""
+    """Generate the corpus that `cfg` (params.yaml layout) describes into paths.synthetic, atomically."""
     if "synth" not in cfg or not cfg.synth or "styles" not in cfg.synth:
         raise UserError("params have no `synth` settings (compose conf/synth/ci.yaml into params.yaml)")
     synth = _container(cfg.synth)
     check_settings(synth)
-    out = Path(cfg.data.raw_dir)
+    out = Path(cfg.paths.synthetic)
     styles = list(cfg.data.styles)
     fps = float(cfg.data.get("fps", 60))
     with atomic_dir(out) as tmp:

@@ -11,6 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import soundfile as sf
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from pipeline.data import ingest
 from pipeline.errors import UserError
@@ -70,7 +72,7 @@ def _build(clean: Path, info: Path, **kw) -> pd.DataFrame:
 
 
 def _cfg(clean: Path, info: Path, processed: Path, **data) -> dict:
-    return {"data": {"raw_dir": str(clean), "info_csv": str(info), "zip": None, "fps": FPS, "styles": STYLES,
+    return {"data": {"raw_dir": str(clean), "info_csv": str(info), "fps": FPS, "styles": STYLES,
                      "max_audio_shortfall_s": 0.5, "max_offset_diff_cm": 1e-3} | data,
             "paths": {"processed": str(processed)}}
 
@@ -79,7 +81,7 @@ def test_valid_corpus_gives_the_manifest(tmp_path: Path) -> None:
     clean, info = make_corpus(tmp_path)
     processed = tmp_path / "processed"
     table = ingest.run(_cfg(clean, info, processed))
-    manifest = pd.read_csv(processed / "manifest.csv")
+    manifest = pd.read_csv(processed / "manifest.csv", keep_default_na=False)
     assert list(manifest.columns) == ingest.MANIFEST_COLUMNS
     pd.testing.assert_frame_equal(manifest, table, check_dtype=False)
     assert list(manifest["take"]) == [t[0] for t in TAKES]  # mirrored rows skipped, order kept
@@ -250,75 +252,80 @@ def test_cli_reports_one_line_and_exit_status_2(tmp_path: Path) -> None:
     assert not (processed / "manifest.csv").exists()
 
 
-# ------------------------------------------------------------------------------------------ split zip
-needs_zip = pytest.mark.skipif(shutil.which("zip") is None, reason="Info-ZIP `zip` not installed (apt-get install zip)")
+# ------------------------------------------------------------------------------------------ damaged info.csv
+def damage(blob: bytes, data: st.DataObject) -> bytes:
+    """`blob` cut short or with a few bits flipped, as hypothesis draws."""
+    out = bytearray(blob)
+    if data.draw(st.booleans(), label="truncate"):
+        return bytes(out[: data.draw(st.integers(0, len(out) - 1), label="keep")])
+    for _ in range(data.draw(st.integers(1, 8), label="flips")):
+        at = data.draw(st.integers(0, len(out) - 1), label="at")
+        out[at] ^= 1 << data.draw(st.integers(0, 7), label="bit")
+    return bytes(out)
 
 
-def _split_zip(src_root: Path, out_dir: Path, *flags: str) -> Path:
-    """Archive `src_root/Zeggs_data/` as Zeggs_data.zip split into 64 kB parts (.z01, .z02, ...)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    archive = out_dir / "Zeggs_data.zip"
-    subprocess.run(["zip", "-q", "-r", "-s", "64k", *flags, str(archive), "Zeggs_data"], cwd=src_root, check=True)
-    return archive
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_truncated_or_bit_flipped_info_csv_is_a_user_error(tmp_path_factory, data) -> None:
+    root = tmp_path_factory.mktemp("info")
+    clean, info = make_corpus(root)
+    info.write_bytes(damage(info.read_bytes(), data))
+    try:
+        _build(clean, info)
+    except UserError as err:
+        assert "\n" not in str(err) and (str(info) in str(err) or str(clean) in str(err)), str(err)
 
 
-@needs_zip
-@pytest.mark.parametrize("flags", [(), ("-0",)], ids=["deflate", "stored"])
-def test_split_zip_is_extracted_and_ingested(tmp_path: Path, flags: tuple[str, ...]) -> None:
-    src = tmp_path / "src"
-    clean, info = make_corpus(src / "Zeggs_data")
-    (src / "Zeggs_data" / "README.txt").write_text("outside clean/: not extracted\n")
-    archive = _split_zip(src, tmp_path / "download", *flags)
-    parts = sorted(archive.parent.iterdir())
-    assert len(parts) >= 3 and archive.with_suffix(".z02").exists()  # really spanned
-    raw = tmp_path / "raw" / "clean"
-    table = ingest.run(_cfg(raw, info, tmp_path / "processed", zip=str(archive)))
+def test_per_take_offsets_within_tolerance_are_kept_and_reported(tmp_path: Path) -> None:
+    clean, info = make_corpus(tmp_path)
+    path = clean / "003_Angry_0_x_1_0.bvh"
+    bvh = read_bvh(path)
+    bvh.offsets = np.asarray(bvh.offsets) + np.array([[0, 0, 0], [0, 0.3, 0], [0, 0, 0], [-0.2, 0, 0]])
+    write_bvh(path, bvh)
+    table, spread = ingest.validate_takes(clean, info, STYLES, FPS, 0.5, 0.5)
     assert len(table) == len(TAKES)
-    assert sorted(p.name for p in raw.iterdir()) == sorted(p.name for p in clean.iterdir())
-    for path in clean.iterdir():
-        assert (raw / path.name).read_bytes() == path.read_bytes()
-    # a second run finds the folder already extracted
-    mtime = (raw / "001_Neutral_0_x_1_0.wav").stat().st_mtime_ns
-    ingest.run(_cfg(raw, info, tmp_path / "processed", zip=str(archive)))
-    assert (raw / "001_Neutral_0_x_1_0.wav").stat().st_mtime_ns == mtime
+    assert dict(zip(spread["joint"], spread["spread_cm"])) == pytest.approx(
+        {"Hips": 0.0, "Spine": 0.3, "Head": 0.0, "RightArm": 0.2})
+    np.testing.assert_allclose(read_bvh(table["bvh"][2]).offsets[1], [0, 10.8, 0])  # its own offsets, untouched
+    with pytest.raises(UserError, match=r"joint Spine OFFSET differs by 0.3 cm .*max_offset_diff_cm = 0.1"):
+        ingest.validate_takes(clean, info, STYLES, FPS, 0.5, 0.1)
 
 
-@needs_zip
-def test_damaged_or_missing_parts(tmp_path: Path) -> None:
-    src = tmp_path / "src"
-    _, info = make_corpus(src / "Zeggs_data")
-    archive = _split_zip(src, tmp_path / "download")
-    z02 = archive.with_suffix(".z02")
-    data = bytearray(z02.read_bytes())
-    data[len(data) // 2: len(data) // 2 + 64] = bytes(64)  # zeroed block inside a compressed entry
-    z02.write_bytes(bytes(data))
-    raw = tmp_path / "raw" / "clean"
-    _expect_error(raw, info, archive, "CRC|corrupt|local header", tmp_path, zip=str(archive))
-    assert not raw.exists()  # nothing half-extracted
-    z02.unlink()  # now .z01 only: the archive says it has more parts
-    _expect_error(raw, info, archive, "parts", tmp_path, zip=str(archive))
-    assert not raw.exists()
+@pytest.mark.parametrize("change", ["names", "parents", "channels"])
+def test_a_different_skeleton_is_refused_at_any_tolerance(tmp_path: Path, change: str) -> None:
+    clean, info = make_corpus(tmp_path)
+    path = clean / "003_Angry_0_x_1_0.bvh"
+    bvh = read_bvh(path)
+    if change == "names":
+        bvh.names = ["Hips", "Spine", "Head", "LeftArm"]
+    elif change == "parents":
+        bvh.parents = np.array([-1, 0, 1, 2])
+    else:
+        bvh.channels = [bvh.channels[0]] + [["Xrotation", "Yrotation", "Zrotation"]] * 3
+    write_bvh(path, bvh)
+    with pytest.raises(UserError, match="skeleton differs") as err:
+        ingest.validate_takes(clean, info, STYLES, FPS, 0.5, 100.0)
+    assert str(path) in str(err.value)
 
 
-@needs_zip
-def test_archive_without_clean_folder(tmp_path: Path) -> None:
-    src = tmp_path / "src" / "Zeggs_data"
-    src.mkdir(parents=True)
-    (src / "notes.txt").write_text("x" * 1000)
-    archive = _split_zip(tmp_path / "src", tmp_path / "download")
-    with pytest.raises(UserError, match="no clean/ folder"):
-        ingest.extract_clean(archive, tmp_path / "raw")
+def test_release_mirror_takes_are_used_where_present(tmp_path: Path) -> None:
+    from pipeline.motion.mirror import mirror
+    from pipeline.motion.bvh import bvh_to_local, local_to_bvh
+
+    clean, info = make_corpus(tmp_path)
+    src = read_bvh(clean / "001_Neutral_0_x_1_0.bvh")
+    q, p = bvh_to_local(src)
+    mq, mp = mirror(q, p, src.names)
+    write_bvh(clean / "001_Neutral_0_mirror_x_1_0.bvh", local_to_bvh(src.names, src.parents, src.offsets, mq, mp,
+                                                                      src.frame_time))
+    table = _build(clean, info)
+    assert table["mirror"].tolist() == ["release", "self", "self", "self"]
+    assert Path(table["mirror_bvh"][0]).name == "001_Neutral_0_mirror_x_1_0.bvh" and table["mirror_bvh"][1] == ""
 
 
-@needs_zip
-def test_extract_only_cli(tmp_path: Path) -> None:
-    src = tmp_path / "src"
-    clean, info = make_corpus(src / "Zeggs_data")
-    archive = _split_zip(src, tmp_path / "download")
-    raw = tmp_path / "raw" / "clean"
-    result = _run_cli(tmp_path, "--extract-only", f"data.zip={archive}", f"data.raw_dir={raw}")
-    assert result.returncode == 0, result.stderr
-    assert sorted(p.name for p in raw.iterdir()) == sorted(p.name for p in clean.iterdir())
-    assert not (tmp_path / "data").exists()  # no manifest: extraction only
-    result = _run_cli(tmp_path, "--extract-only", f"data.raw_dir={raw}")
-    assert result.returncode == 2 and "needs data.zip" in result.stderr
+def test_heldout_takes_override_the_validation_flags(tmp_path: Path) -> None:
+    clean, info = make_corpus(tmp_path)
+    table = _build(clean, info, heldout_takes=["003_Angry_0"])
+    assert table["split"].tolist() == ["train", "train", "heldout", "train"]
+    with pytest.raises(UserError, match="heldout_takes names 999_Old_0"):
+        _build(clean, info, heldout_takes=["999_Old_0"])
