@@ -15,6 +15,7 @@ import torch
 from omegaconf import DictConfig
 from torch import nn
 
+from pipeline.model.folded import folded_unroll
 from pipeline.model.generator import GestureGenerator
 from pipeline.model.speech_encoder import SpeechEncoder
 from pipeline.model.style_encoder import StyleEncoder, sample_embedding
@@ -83,6 +84,10 @@ def _safe_std(std: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
 
 class ZeroEGGS(nn.Module):
     """Speech + style example + first pose -> pose-state sequence, root trajectory, style posterior."""
+
+    # forward() unrolls through the folded weights (pipeline.model.folded, same maths, about five times
+    # fewer per-frame FLOPs); False runs the plain frame loop `unroll`, the reference the tests compare with.
+    folded: bool = True
 
     def __init__(self, n_joints: int, audio_dim: int, speech: Mapping, style: Mapping, generator: Mapping,
                  dt: float = 1.0 / 60.0) -> None:
@@ -172,6 +177,11 @@ class ZeroEGGS(nn.Module):
             else first_pose[:, None]
         return {"pose": poses, "root_pos": torch.stack(rpos_seq, 1), "root_rot": quat_from_yaw(torch.stack(yaw_seq, 1))}
 
+    def unroll_folded(self, speech: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor,
+                      root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
+        """`unroll` through the folded decoder weights (same arguments, outputs and maths; differentiable)."""
+        return folded_unroll(self, speech, style, first_pose, root_pos, root_rot, gaze_target)
+
     def forward(self, audio: torch.Tensor, style_anim: torch.Tensor, first_pose: torch.Tensor,
                 root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor,
                 style_lengths: torch.Tensor | None = None, temperature: float = 1.0,
@@ -179,7 +189,8 @@ class ZeroEGGS(nn.Module):
         """Encode speech and style, draw e, unroll; adds `mu`, `logvar`, `embedding` to unroll's outputs."""
         mu, logvar = self.encode_style(style_anim, style_lengths)
         embedding = sample_embedding(mu, logvar, temperature, generator)
-        out = self.unroll(self.encode_speech(audio), embedding, first_pose, root_pos, root_rot, gaze_target)
+        unroll = self.unroll_folded if self.folded else self.unroll
+        out = unroll(self.encode_speech(audio), embedding, first_pose, root_pos, root_rot, gaze_target)
         out.update(mu=mu, logvar=logvar, embedding=embedding)
         return out
 
