@@ -44,32 +44,41 @@ stages:
       - data/processed/features
 
   train:
-    foreach: [all, no_oration]
-    do:
-      cmd: python -m pipeline.train variant=${item}
-      deps:
-        - pipeline/train.py
-        - pipeline/model
-        - pipeline/data/windows.py
-        - pipeline/motion
-        - data/processed/features
-      params:
-        - seed
-        - model
-        - train
-        - data.unseen_style
-      outs:
-        - models/${item}/checkpoint.pt:
-            persist: true     # so that `train.resume=true` can continue an interrupted run
-        - models/${item}/stats.npz
-      metrics:
-        - models/${item}/metrics.json:
-            cache: false
-      plots:
-        - models/${item}/plots/loss.csv:
-            cache: false
-            x: iter
-            y: loss
+    # Both variants in one stage, trained side by side (train.jobs processes at once; DVC runs stages one
+    # at a time). Each variant's outputs are the same as `python -m pipeline.train variant=<name>` alone.
+    cmd: python -m pipeline.train variant=all,no_oration
+    deps:
+      - pipeline/train.py
+      - pipeline/model
+      - pipeline/data/windows.py
+      - pipeline/motion
+      - data/processed/features
+    params:
+      - seed
+      - model
+      - train
+      - data.unseen_style
+    outs:
+      - models/all/checkpoint.pt:
+          persist: true     # so that `train.resume=true` can continue an interrupted run
+      - models/all/stats.npz
+      - models/no_oration/checkpoint.pt:
+          persist: true
+      - models/no_oration/stats.npz
+    metrics:
+      - models/all/metrics.json:
+          cache: false
+      - models/no_oration/metrics.json:
+          cache: false
+    plots:
+      - models/all/plots/loss.csv:
+          cache: false
+          x: iter
+          y: loss
+      - models/no_oration/plots/loss.csv:
+          cache: false
+          x: iter
+          y: loss
 
   labels:
     foreach: [all, no_oration]

@@ -555,6 +555,7 @@ train:
   checkpoint_every: 100
   progress: true
   resume: false
+  jobs: 2
 generate:
   checkpoint: models/all/checkpoint.pt
   audio: null

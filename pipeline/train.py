@@ -1,4 +1,5 @@
-"""The `train` stage: `python -m pipeline.train variant=all [key=value ...]` (or under torchrun for DDP).
+"""The `train` stage: `python -m pipeline.train variant=all [key=value ...]` (or under torchrun for DDP);
+`variant=all,no_oration` trains several variants side by side, up to `train.jobs` processes at once.
 
 Trains ZeroEGGS on the features stage's output for one variant (`all`, or `no_oration` without the
 unseen style) and writes `models/<variant>/`: checkpoint.pt (state dicts of model, optimiser, scheduler,
@@ -14,6 +15,7 @@ import json
 import logging
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -37,7 +39,9 @@ from pipeline.model.zeggs import ZeroEGGS, build_model, root_trajectory
 log = logging.getLogger(__name__)
 
 # Config keys that may change between a run and its resumption without changing the result's meaning.
-_RESUMABLE_KEYS = ("iters", "resume", "checkpoint_every", "log_every", "progress", "threads")
+_RESUMABLE_KEYS = ("iters", "resume", "checkpoint_every", "log_every", "progress", "threads", "jobs")
+# Set by train_variants for each child process: the row of its progress bar.
+_BAR_ENV = "PIPELINE_TRAIN_BAR"
 
 
 # ----------------------------------------------------------------------------- set-up
@@ -288,7 +292,8 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
     every = int(tcfg["checkpoint_every"])
     t_start = time.perf_counter()
     bar = tqdm(total=iters, initial=start, desc=f"train {variant}", unit="it", file=sys.stderr,
-               disable=not (ddp.main and tcfg["progress"]), dynamic_ncols=True)
+               disable=not (ddp.main and tcfg["progress"]), dynamic_ncols=True,
+               position=int(os.environ.get(_BAR_ENV, "0")))
     stopped = None
     with StopFlag() as stop:
         for it in range(start, iters):
@@ -392,13 +397,54 @@ def split_variant(argv: Sequence[str]) -> tuple[str | None, list[str]]:
     return variant, rest
 
 
+def train_variants(variants: Sequence[str], overrides: Sequence[str], jobs: int) -> int:
+    """Train each variant in its own process (exactly as `variant=NAME` alone), up to `jobs` at once.
+
+    Each process keeps its own `train.threads`, so on a 2-core CPU two one-thread variants take the time
+    of one. Returns the first non-zero exit status (the others are stopped, checkpointing), else 0.
+    """
+    pending, running, code = list(variants), {}, 0
+    old = signal.signal(signal.SIGTERM, lambda signum, frame: [p.send_signal(signum) for p in running.values()])
+    try:
+        while pending or running:
+            while pending and len(running) < max(1, jobs) and not code:
+                name = pending.pop(0)
+                env = dict(os.environ, **{_BAR_ENV: str(len(running))})
+                running[name] = subprocess.Popen([sys.executable, "-m", "pipeline.train", f"variant={name}", *overrides],
+                                                 env=env)
+            time.sleep(0.2)
+            for name, proc in list(running.items()):
+                rc = proc.poll()
+                if rc is None:
+                    continue
+                del running[name]
+                if rc and not code:
+                    code = rc
+                    log.error("training %s failed (exit status %d); stopping the others", name, rc)
+                    pending.clear()
+                    for other in running.values():
+                        other.terminate()
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    return code
+
+
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.train variant=all [train.iters=...]`: the DVC `train` stage."""
+    """`python -m pipeline.train variant=all[,no_oration] [train.iters=...]`: the DVC `train` stage."""
     variant, overrides = split_variant(sys.argv[1:] if argv is None else argv)
     cfg = load_params(overrides)
     if variant is None:
         raise UserError("give the variant to train: variant=all or variant=no_oration")
+    if "," in variant:
+        names = [v for v in variant.split(",") if v]
+        unknown = [v for v in names if v not in cfg.train.variants]
+        if unknown:
+            raise UserError(f"unknown variant {unknown[0]!r}; configured: {', '.join(cfg.train.variants)}")
+        code = train_variants(names, overrides, int(cfg.train.jobs))
+        if code:
+            raise SystemExit(code)
+        return
     try:
         train(cfg, variant)
     finally:

@@ -148,6 +148,20 @@ def test_ddp_two_processes_gloo(features, tmp_path):
     assert len(ck["rng"]) == 2 and ck["sampler"][0] != ck["sampler"][1]
 
 
+def test_variants_side_by_side_equal_each_trained_alone(features, tmp_path):
+    _params_file(features, tmp_path, "train.iters=6", "train.checkpoint_every=3", "train.jobs=2")
+    both = _run(tmp_path, "variant=all,no_oration")
+    assert both.returncode == 0, both.stderr
+    together = {v: load_checkpoint(tmp_path / "models" / v / "checkpoint.pt") for v in ("all", "no_oration")}
+    for v in ("all", "no_oration"):
+        alone = train(_cfg(features, "train.iters=6", "train.checkpoint_every=3"), v, tmp_path / "alone" / v)
+        assert _same_state(together[v]["model"], load_checkpoint(tmp_path / "alone" / v / "checkpoint.pt")["model"])
+        assert json.loads((tmp_path / "models" / v / "metrics.json").read_text())["final_loss"] == alone["final_loss"]
+    assert not _same_state(together["all"]["model"], together["no_oration"]["model"])
+    res = _run(tmp_path, "variant=all,nonsense")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "nonsense" in res.stderr
+
+
 def test_cli_errors_are_one_line(tmp_path):
     res = _run(tmp_path, "variant=all", f"train.features_dir={tmp_path / 'nowhere'}")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "anim.npy" in res.stderr

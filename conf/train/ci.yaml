@@ -49,3 +49,5 @@ log_every: 10
 checkpoint_every: 100
 progress: true
 resume: false
+jobs: 2                           # variants trained side by side (`variant=all,no_oration`), one process each: each
+                                  # trains on one thread, so on a 2-core CPU both take the time of one

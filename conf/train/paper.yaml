@@ -40,3 +40,4 @@ log_every: 50
 checkpoint_every: 1000
 progress: true
 resume: false
+jobs: 1                           # variants trained one after the other (one GPU, or all CPU threads, per run)
