@@ -15,9 +15,8 @@ from typing import Mapping, Sequence
 import torch
 
 from pipeline.motion.features import BLOCKS
-from pipeline.motion.kinematics import fk_torch
-from pipeline.motion.torch_rotations import (cross, matrix_to_quat, quat_inv, quat_mul, quat_rotate,
-                                             quat_to_matrix, xy_to_matrix)
+from pipeline.motion.kinematics import depth_levels
+from pipeline.motion.torch_rotations import cross, quat_to_matrix, xy_to_matrix
 
 TERMS = ("root_pos", "root_rot", "root_vel", "root_vrt", "lpos", "lrot", "lvel", "lvrt", "cpos", "crot",
          "cvel", "cvrt", "ldvl", "ldvt", "cdvl", "cdvt", "gaze")
@@ -46,71 +45,98 @@ def ancestor_matrix(parents: Sequence[int]) -> torch.Tensor:
     return a
 
 
+def _mv(m: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Matrices (..., 3, 3) times vectors (..., 3)."""
+    return (m @ v[..., None])[..., 0]
+
+
 class CharacterState:
-    """World-space quantities of a pose-state sequence, derived the same way for prediction and target."""
+    """World-space quantities of a pose-state sequence, derived the same way for prediction and target.
+
+    Forward kinematics runs on rotation matrices, one hierarchy level at a time: each level's parent
+    rotations multiply the local rotations and the local position, velocity and angular velocity in one
+    batched (3 x 3) @ (3 x 6) product. The loss needs matrices anyway (`crot`), so no quaternion is formed.
+    The joint axis of every per-joint attribute is in level order (`order`: roots first, then depth 1, ...):
+    each term is a mean over joints, so prediction and target only need the same order.
+    """
 
     def __init__(self, pose: torch.Tensor, root_pos: torch.Tensor, root_rot: torch.Tensor,
-                 layout, parents: Sequence[int], ancestors: torch.Tensor) -> None:
+                 layout, parents: Sequence[int], ancestors: torch.Tensor,
+                 prev_root_rot: torch.Tensor | None = None) -> None:
+        """`prev_root_rot`: each frame's previous root rotation (default: the sequence shifted, frame 0 its own)."""
         b, t, _ = pose.shape
         j = layout.n_joints
-        prev = torch.cat([root_rot[:, :1], root_rot[:, :-1]], dim=1)
+        levels = depth_levels(parents)
+        order = [k for level in levels for k in level]
+        slot = {k: i for i, k in enumerate(order)}
+        device = pose.device
+        self.order = torch.tensor(order, device=device)
         self.root_pos, self.root_rot = root_pos, root_rot
         self.root_mat = quat_to_matrix(root_rot)
-        self.root_vel = quat_rotate(prev, pose[..., layout.root_vel])
-        self.root_vrt = quat_rotate(prev, pose[..., layout.root_vrt])
-        self.ltxy = pose[..., layout.ltxy]
+        prev = torch.cat([self.root_mat[:, :1], self.root_mat[:, :-1]], dim=1) if prev_root_rot is None \
+            else quat_to_matrix(prev_root_rot)
+        self.root_vel = _mv(prev, pose[..., layout.root_vel])
+        self.root_vrt = _mv(prev, pose[..., layout.root_vrt])
 
-        lpos = pose[..., layout.lpos].reshape(b, t, j, 3)
-        lvel = pose[..., layout.lvel].reshape(b, t, j, 3)
-        lvrt = pose[..., layout.lvrt].reshape(b, t, j, 3)
-        lquat = matrix_to_quat(xy_to_matrix(self.ltxy.reshape(b, t, j, 6)))
-        hips = [i for i, p in enumerate(parents) if p < 0]
-        others = [i for i, p in enumerate(parents) if p >= 0]
-        rq = root_rot[:, :, None]
-        hips_pos = quat_rotate(rq, lpos[:, :, hips])
-        world = {
-            "lpos": hips_pos + root_pos[:, :, None],
-            "lquat": quat_mul(rq.expand(-1, -1, len(hips), -1), lquat[:, :, hips]),
-            "lvel": self.root_vel[:, :, None] + quat_rotate(rq, lvel[:, :, hips])
-            + cross(self.root_vrt[:, :, None], hips_pos),
-            "lvrt": self.root_vrt[:, :, None] + quat_rotate(rq, lvrt[:, :, hips]),
-        }
-        order = torch.tensor(hips + others)
-        inv_order = torch.argsort(order)
-
-        def merge(hip_part: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
-            return torch.cat([hip_part, local[:, :, others]], dim=2)[:, :, inv_order]
-
-        self.lpos = merge(world["lpos"], lpos)
-        self.lvel = merge(world["lvel"], lvel)
-        self.lvrt = merge(world["lvrt"], lvrt)
-        gquat, self.cpos = fk_torch(merge(world["lquat"], lquat), self.lpos, parents)
-        self.cmat = quat_to_matrix(gquat)
+        # The per-joint blocks in level order, with one column gather (and one gradient scatter).
+        cols = torch.arange(pose.shape[-1], device=device)
+        blocks = [cols[sl].reshape(j, -1).index_select(0, self.order).reshape(-1)
+                  for sl in (layout.lpos, layout.ltxy, layout.lvel, layout.lvrt)]
+        lpos, ltxy, lvel, lvrt = pose.index_select(-1, torch.cat(blocks)).split([3 * j, 6 * j, 3 * j, 3 * j], dim=-1)
+        self.ltxy = ltxy
+        lmat = xy_to_matrix(ltxy.reshape(b, t, j, 6))                                 # (B, T, J, 3, 3)
+        # columns: local rotation (3) | local position | velocity | angular velocity
+        local = torch.cat([lmat, torch.stack([x.reshape(b, t, j, 3) for x in (lpos, lvel, lvrt)], dim=-1)],
+                          dim=-1)                                                       # (B, T, J, 3, 6)
+        sizes = [len(level) for level in levels]
+        parts = local.split(sizes, dim=2)
+        # Roots: the Hips' local transform goes through the character root into world space.
+        n0 = sizes[0]
+        top = self.root_mat[:, :, None] @ parts[0]
+        hips_pos = top[..., 3]
+        lpos0 = hips_pos + root_pos[:, :, None]
+        lvel0 = self.root_vel[:, :, None] + top[..., 4] + cross(self.root_vrt[:, :, None], hips_pos)
+        lvrt0 = self.root_vrt[:, :, None] + top[..., 5]
+        gmat, gpos, rotated = [top[..., :3]], [lpos0], []
+        for k in range(1, len(levels)):
+            par = torch.tensor([slot[parents[i]] - sum(sizes[:k - 1]) for i in levels[k]], device=device)
+            pm = gmat[-1].index_select(2, par)
+            m = pm @ parts[k]
+            gmat.append(m[..., :3])
+            gpos.append(gpos[-1].index_select(2, par) + m[..., 3])
+            rotated.append(m[..., 3:])                        # R_parent (p, v, w)_local
+        self.cmat = torch.cat(gmat, dim=2)
+        self.cpos = torch.cat(gpos, dim=2)
+        rest = local[:, :, n0:, :, 3:]
+        self.lpos = torch.cat([lpos0, rest[..., 0]], dim=2)
+        self.lvel = torch.cat([lvel0, rest[..., 1]], dim=2)
+        self.lvrt = torch.cat([lvrt0, rest[..., 2]], dim=2)
 
         # Velocities through the chain: w_j = w_p + R_p w_local_j, v_j = v_p + R_p v_local_j + w_p x (R_p p_j).
-        parent_idx = torch.tensor([max(p, 0) for p in parents])
-        is_root = torch.tensor([p < 0 for p in parents])[:, None]
-        gq_parent = gquat[:, :, parent_idx]
-        rot_lvrt = torch.where(is_root, self.lvrt, quat_rotate(gq_parent, self.lvrt))
-        self.cvrt = torch.einsum("jk,btkc->btjc", ancestors, rot_lvrt)
-        cvrt_parent = self.cvrt[:, :, parent_idx]
-        rot_lpos = quat_rotate(gq_parent, self.lpos)
-        step = quat_rotate(gq_parent, self.lvel) + cross(cvrt_parent, rot_lpos)
-        self.cvel = torch.einsum("jk,btkc->btjc", ancestors, torch.where(is_root, self.lvel, step))
+        anc = ancestors.to(pose.dtype)[self.order][:, self.order]
+        if rotated:
+            rot = torch.cat(rotated, dim=2)                   # (B, T, J - n0, 3, 3): p, v, w columns
+            self.cvrt = torch.einsum("jk,btkc->btjc", anc, torch.cat([lvrt0, rot[..., 2]], dim=2))
+            parent_all = torch.tensor([slot[parents[i]] for i in order[n0:]], device=device)
+            step = rot[..., 1] + cross(self.cvrt.index_select(2, parent_all), rot[..., 0])
+            self.cvel = torch.einsum("jk,btkc->btjc", anc, torch.cat([lvel0, step], dim=2))
+        else:
+            self.cvrt, self.cvel = lvrt0, lvel0
 
     def facing(self, target: torch.Tensor) -> torch.Tensor:
         """Unit direction to the world target point, in root space (B, T, 3)."""
         d = target[:, None] - self.root_pos
         d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-8)
-        return quat_rotate(quat_inv(self.root_rot), d)
+        return _mv(self.root_mat.transpose(-1, -2), d)
 
 
 def _l1(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return (a - b).abs().mean()
 
 
-def _fd(x: torch.Tensor, dt: float) -> torch.Tensor:
-    return (x[:, 1:] - x[:, :-1]) / dt
+def _l1_fd(d: torch.Tensor, dt: float) -> torch.Tensor:
+    """L1 between finite differences over time, from the difference d = a - b: |fd(a) - fd(b)| = |fd(d)|."""
+    return (d[:, 1:] - d[:, :-1]).abs().mean() / dt
 
 
 def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, torch.Tensor],
@@ -120,34 +146,46 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
     if ancestors is None:
         ancestors = ancestor_matrix(parents)
     ancestors = ancestors.to(pred["pose"].dtype)
-    keys = ("pose", "root_pos", "root_rot")
-    o = CharacterState(*(pred[k] for k in keys), layout, parents, ancestors)
-    with torch.no_grad():  # the target needs no graph: its backward would be as costly as the prediction's
-        w = CharacterState(*(target[k].to(pred[k].dtype) for k in keys), layout, parents, ancestors)
+    # Frames 1..T-1 only (frame 0 is given), each frame with its previous root rotation: one slice of
+    # each input instead of one per term, whose gradients would each be zero-filled at full size.
     s = slice(1, None)
+    args = lambda x: (x["pose"][:, s], x["root_pos"][:, s], x["root_rot"][:, s])  # noqa: E731
+    o = CharacterState(*args(pred), layout, parents, ancestors, pred["root_rot"][:, :-1])
+    with torch.no_grad():  # the target needs no graph: its backward would be as costly as the prediction's
+        tgt = {k: target[k].to(pred[k].dtype) for k in ("pose", "root_pos", "root_rot")}
+        w = CharacterState(*args(tgt), layout, parents, ancestors, tgt["root_rot"][:, :-1])
+    d_lpos, d_ltxy, d_cpos, d_cmat = o.lpos - w.lpos, o.ltxy - w.ltxy, o.cpos - w.cpos, o.cmat - w.cmat
     return {
-        "root_pos": _l1(o.root_pos[:, s], w.root_pos[:, s]),
-        "root_rot": _l1(o.root_mat[:, s], w.root_mat[:, s]),
-        "root_vel": _l1(o.root_vel[:, s], w.root_vel[:, s]),
-        "root_vrt": _l1(o.root_vrt[:, s], w.root_vrt[:, s]),
-        "lpos": _l1(o.lpos[:, s], w.lpos[:, s]),
-        "lrot": _l1(o.ltxy[:, s], w.ltxy[:, s]),
-        "lvel": _l1(o.lvel[:, s], w.lvel[:, s]),
-        "lvrt": _l1(o.lvrt[:, s], w.lvrt[:, s]),
-        "cpos": _l1(o.cpos[:, s], w.cpos[:, s]),
-        "crot": _l1(o.cmat[:, s], w.cmat[:, s]),
-        "cvel": _l1(o.cvel[:, s], w.cvel[:, s]),
-        "cvrt": _l1(o.cvrt[:, s], w.cvrt[:, s]),
-        "ldvl": _l1(_fd(o.lpos[:, s], dt), _fd(w.lpos[:, s], dt)),
-        "ldvt": _l1(_fd(o.ltxy[:, s], dt), _fd(w.ltxy[:, s], dt)),
-        "cdvl": _l1(_fd(o.cpos[:, s], dt), _fd(w.cpos[:, s], dt)),
-        "cdvt": _l1(_fd(o.cmat[:, s], dt), _fd(w.cmat[:, s], dt)),
-        "gaze": _l1(o.facing(gaze_target)[:, s], w.facing(gaze_target)[:, s]),
+        "root_pos": _l1(o.root_pos, w.root_pos),
+        "root_rot": _l1(o.root_mat, w.root_mat),
+        "root_vel": _l1(o.root_vel, w.root_vel),
+        "root_vrt": _l1(o.root_vrt, w.root_vrt),
+        "lpos": d_lpos.abs().mean(),
+        "lrot": d_ltxy.abs().mean(),
+        "lvel": _l1(o.lvel, w.lvel),
+        "lvrt": _l1(o.lvrt, w.lvrt),
+        "cpos": d_cpos.abs().mean(),
+        "crot": d_cmat.abs().mean(),
+        "cvel": _l1(o.cvel, w.cvel),
+        "cvrt": _l1(o.cvrt, w.cvrt),
+        "ldvl": _l1_fd(d_lpos, dt),
+        "ldvt": _l1_fd(d_ltxy, dt),
+        "cdvl": _l1_fd(d_cpos, dt),
+        "cdvt": _l1_fd(d_cmat, dt),
+        "gaze": _l1(o.facing(gaze_target), w.facing(gaze_target)),
     }
 
 
 STD_MATCH_REDUCE = ("dims", "blocks")
 OUTPUT_BLOCKS = tuple(b for b in BLOCKS if b != "gaze")  # the pose state's blocks (gaze is an input only)
+
+
+def _time_std(x: torch.Tensor) -> torch.Tensor:
+    """Unbiased std over frames (dim 1) of (B, T, D), as plain reductions (torch.std over a middle dim is slow)."""
+    centred = x - x.mean(dim=1, keepdim=True)
+    # clamped: a dim constant over the window (the zero-initialised output at first) gets gradient 0, as
+    # torch.std gives it, not sqrt's 0 / 0
+    return (centred.square().sum(dim=1) / (x.shape[1] - 1)).clamp_min(1e-20).sqrt()
 
 
 def std_match(pred_pose: torch.Tensor, target_pose: torch.Tensor, out_mean: torch.Tensor,
@@ -158,8 +196,8 @@ def std_match(pred_pose: torch.Tensor, target_pose: torch.Tensor, out_mean: torc
     averaged within each block of dims and then over the blocks, so that a 3-dim block (root velocity)
     weighs as much as a 225-dim one; without, over all dims.
     """
-    norm = lambda y: (y[:, 1:] - out_mean) / out_std  # noqa: E731
-    err = (norm(pred_pose).std(dim=1) - norm(target_pose).std(dim=1)).abs().mean(dim=0)
+    # std of the normalised dims = std of the raw dims / out_std (normalising is affine per dim)
+    err = ((_time_std(pred_pose[:, 1:]) - _time_std(target_pose[:, 1:])) / out_std).abs().mean(dim=0)
     if blocks is None:
         return err.mean()
     return torch.stack([err[sl].mean() for sl in blocks]).mean()

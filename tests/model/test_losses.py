@@ -11,6 +11,7 @@ from pipeline.model.losses import (TERMS, CharacterState, ancestor_matrix, kl_di
                                    reconstruction_terms, std_match, total_loss)
 from pipeline.model.zeggs import PoseLayout
 from pipeline.motion import features
+from pipeline.motion import rotations as R
 from pipeline.motion.kinematics import fk
 
 from model_takes import PARENTS, walking_take
@@ -27,12 +28,18 @@ def test_character_space_matches_numpy_fk_and_finite_differences():
     state = CharacterState(t["pose"], t["root_pos"], t["root_rot"], PoseLayout(6), PARENTS, ancestor_matrix(PARENTS).double())
     quats, positions = features.decode(take.anim, 6, take.root_pos, take.root_rot)
     gq, gp = fk(quats, positions, PARENTS)
-    assert np.abs(state.cpos[0].numpy() - gp).max() < 1e-6
+    joint = torch.argsort(state.order)  # the state keeps joints in hierarchy-level order
+    assert np.abs(state.cpos[0][:, joint].numpy() - gp).max() < 1e-6
+    assert np.abs(state.cmat[0][:, joint].numpy() - R.quat_to_matrix(gq)).max() < 1e-6
     dt = 1 / 60
     fd_vel = (gp[2:] - gp[:-2]) / (2 * dt)  # central difference, compared with the chain velocity mid-step
-    chain = 0.5 * (state.cvel[0, 1:-1].numpy() + state.cvel[0, 2:].numpy())
+    chain = 0.5 * (state.cvel[0, 1:-1][:, joint].numpy() + state.cvel[0, 2:][:, joint].numpy())
     scale = np.abs(fd_vel).max()
     assert np.abs(chain - fd_vel).max() < 0.02 * scale
+    # angular velocity through the chain against the world rotations' frame-to-frame change
+    fd_rot = R.quat_to_angle_axis(R.quat_mul(gq[2:], R.quat_inv(gq[:-2]))) / (2 * dt)
+    spin = 0.5 * (state.cvrt[0, 1:-1][:, joint].numpy() + state.cvrt[0, 2:][:, joint].numpy())
+    assert np.abs(spin - fd_rot).max() < 0.05 * np.abs(fd_rot).max()
 
 
 def test_perfect_prediction_has_zero_loss_and_perturbation_is_penalised():
@@ -82,3 +89,14 @@ def test_std_match_by_blocks_weighs_a_small_block_like_a_large_one():
     blocks = [slice(0, 3), slice(3, 100)]
     assert math.isclose(std_match(pred, target, mean, std).item(), 0.03 * per_dim, rel_tol=1e-5)
     assert math.isclose(std_match(pred, target, mean, std, blocks).item(), 0.5 * per_dim, rel_tol=1e-5)
+
+
+def test_std_match_of_a_constant_prediction_has_a_finite_gradient():
+    # a zero-initialised output layer predicts the mean pose at every frame: std 0, where sqrt's slope is infinite
+    pred = torch.zeros(2, 10, 4, requires_grad=True)
+    target = torch.randn(2, 10, 4)
+    term = std_match(pred, target, torch.zeros(4), torch.full((4,), 2.0))
+    term.backward()
+    assert torch.isfinite(pred.grad).all()
+    expected = (target[:, 1:].std(dim=1) / 2.0).mean()
+    assert torch.allclose(term, expected, atol=1e-6)
