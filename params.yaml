@@ -555,6 +555,7 @@ train:
   checkpoint_every: 100
   progress: true
   resume: false
+  prefetch: 0
   jobs: 2
 generate:
   checkpoint: models/all/checkpoint.pt

@@ -14,9 +14,11 @@ import hashlib
 import json
 import logging
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -39,7 +41,7 @@ from pipeline.model.zeggs import ZeroEGGS, build_model, root_trajectory
 log = logging.getLogger(__name__)
 
 # Config keys that may change between a run and its resumption without changing the result's meaning.
-_RESUMABLE_KEYS = ("iters", "resume", "checkpoint_every", "log_every", "progress", "threads", "jobs")
+_RESUMABLE_KEYS = ("iters", "resume", "checkpoint_every", "log_every", "progress", "threads", "jobs", "prefetch")
 # Set by train_variants for each child process: the row of its progress bar.
 _BAR_ENV = "PIPELINE_TRAIN_BAR"
 
@@ -76,12 +78,65 @@ def _fingerprint(cfg: Mapping[str, Any], variant: str) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def to_tensors(batch: Batch, device: torch.device) -> dict[str, torch.Tensor]:
-    """A numpy Batch as float32 tensors on `device`."""
-    out = {k: torch.as_tensor(np.ascontiguousarray(getattr(batch, k))).to(device)
+def to_tensors(batch: Batch, device: torch.device, pin: bool = False) -> dict[str, torch.Tensor]:
+    """A numpy Batch as float32 tensors on `device` (`pin`: through page-locked memory, copied asynchronously)."""
+    out = {k: torch.as_tensor(np.ascontiguousarray(getattr(batch, k)))
            for k in ("audio", "pose", "root_pos", "root_rot", "gaze_target", "style", "first_pose")}
-    out["style_lengths"] = torch.as_tensor(batch.style_lengths).to(device)
-    return out
+    out["style_lengths"] = torch.as_tensor(batch.style_lengths)
+    if pin:
+        out = {k: v.pin_memory() for k, v in out.items()}
+    return {k: v.to(device, non_blocking=pin) for k, v in out.items()}
+
+
+class Prefetcher:
+    """Draws training batches on a background thread, up to `depth` ahead, in the order the loop would.
+
+    The draws come from one generator in one thread, so the batches are the same as drawing them in the
+    loop; each batch carries the generator state after its draw, which is what a checkpoint must save
+    (the thread is already ahead). On CUDA the batches go through pinned memory. `depth` 0: no thread.
+    """
+
+    def __init__(self, sampler: WindowSampler, batch_size: int, rng: np.random.Generator, depth: int,
+                 device: torch.device) -> None:
+        self.sampler, self.batch_size, self.rng, self.depth = sampler, batch_size, rng, depth
+        self.pin = device.type == "cuda"
+        self.state = rng.bit_generator.state  # after the last batch handed out
+        if depth > 0:
+            self.queue: queue.Queue = queue.Queue(maxsize=depth)
+            self.stopped = threading.Event()
+            self.thread = threading.Thread(target=self._run, name="prefetch", daemon=True)
+            self.thread.start()
+
+    def _draw(self) -> tuple[dict[str, torch.Tensor], dict]:
+        batch = to_tensors(self.sampler.sample(self.batch_size, self.rng), torch.device("cpu"), pin=self.pin)
+        return batch, self.rng.bit_generator.state
+
+    def _run(self) -> None:
+        try:
+            while not self.stopped.is_set():
+                item = self._draw()
+                while not self.stopped.is_set():
+                    try:
+                        self.queue.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+        except BaseException as err:  # handed to the training thread, raised there
+            self.queue.put(err)
+
+    def next(self, device: torch.device) -> dict[str, torch.Tensor]:
+        """The next batch on `device`."""
+        item = self._draw() if self.depth <= 0 else self.queue.get()
+        if isinstance(item, BaseException):
+            raise item
+        batch, self.state = item
+        return {k: v.to(device, non_blocking=self.pin) for k, v in batch.items()}
+
+    def close(self) -> None:
+        """Stop the thread (queued batches are dropped; `state` is the last one handed out)."""
+        if self.depth > 0:
+            self.stopped.set()
+            self.thread.join()
 
 
 # ----------------------------------------------------------------------------- one step
@@ -128,12 +183,14 @@ class LossFn:
 
 
 def autocast(device: torch.device, precision: str):
-    """bf16 autocast for the model's forward pass ('bf16'), or nothing ('fp32')."""
+    """bf16 autocast for the model's forward pass ('bf16'; 'auto': bf16 on CUDA, fp32 on CPU), or nothing ('fp32')."""
+    if precision == "auto":
+        precision = "bf16" if device.type == "cuda" else "fp32"
     if precision == "fp32":
         return contextlib.nullcontext()
     if precision == "bf16":
         return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-    raise UserError(f"train.precision must be fp32 or bf16, got {precision!r}")
+    raise UserError(f"train.precision must be fp32, bf16 or auto, got {precision!r}")
 
 
 def forward(model: torch.nn.Module, b: Mapping[str, torch.Tensor], temperature: float) -> dict[str, torch.Tensor]:
@@ -274,8 +331,10 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
 
     model_cfg = dict(cfg["model"], n_joints=store.n_joints, audio_dim=int(store.audio.shape[1]), dt=dt)
 
+    feed = Prefetcher(sampler, local_batch, rng, int(tcfg["prefetch"]), device)
+
     def checkpoint(iteration: int) -> None:
-        states = [(torch.get_rng_state(), rng.bit_generator.state)]
+        states = [(torch.get_rng_state(), feed.state)]
         if ddp.world > 1:
             gathered: list[Any] = [None] * ddp.world
             dist.all_gather_object(gathered, states[0])
@@ -295,9 +354,9 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
                disable=not (ddp.main and tcfg["progress"]), dynamic_ncols=True,
                position=int(os.environ.get(_BAR_ENV, "0")))
     stopped = None
-    with StopFlag() as stop:
+    with StopFlag() as stop, contextlib.closing(feed):
         for it in range(start, iters):
-            b = to_tensors(sampler.sample(local_batch, rng), device)
+            b = feed.next(device)
             with autocast(device, str(tcfg["precision"])):
                 out_ = forward(net, b, temperature)
             loss, parts = loss_fn(out_, b, it)

@@ -83,6 +83,17 @@ def test_resume_equals_an_uninterrupted_run(features, tmp_path):
         train(_cfg(features, "train.iters=8", "train.resume=true", "train.window=40"), "all", parts)
 
 
+def test_prefetch_thread_gives_the_same_run_and_resumes_exactly(features, tmp_path):
+    plain = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=0"), "all", tmp_path / "a")
+    ahead = tmp_path / "b"
+    train(_cfg(features, "train.iters=4", "train.checkpoint_every=2", "train.prefetch=3"), "all", ahead)
+    resumed = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=3",
+                         "train.resume=true"), "all", ahead)
+    a, b = load_checkpoint(tmp_path / "a" / "checkpoint.pt"), load_checkpoint(ahead / "checkpoint.pt")
+    assert _same_state(a["model"], b["model"]) and a["sampler"] == b["sampler"]  # the thread's lead is not saved
+    assert plain["final_loss"] == resumed["final_loss"]
+
+
 def _params_file(features: Path, folder: Path, *extra: str) -> None:
     cfg = _cfg(features, f"train.out_dir={folder / 'models'}", *extra)
     (folder / "params.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
@@ -178,3 +189,15 @@ def test_ci_default_learns_on_the_synthetic_corpus(tmp_path):
     metrics = train(compose(["train.progress=false"]), "all", tmp_path / "all")
     assert metrics["final_loss"] < metrics["first_loss"]
     assert metrics["heldout_loss"] < metrics["heldout_mean_pose_loss"]
+
+
+def test_precision_auto_is_bf16_on_cuda_only():
+    import contextlib
+
+    from pipeline.train import autocast
+
+    assert isinstance(autocast(torch.device("cpu"), "auto"), contextlib.nullcontext)
+    on_cuda = autocast(torch.device("cuda"), "auto")
+    assert isinstance(on_cuda, torch.autocast) and on_cuda.fast_dtype == torch.bfloat16
+    with pytest.raises(UserError, match="fp32, bf16 or auto"):
+        autocast(torch.device("cpu"), "fp16")

@@ -37,7 +37,7 @@ kl:                               # weight = min(max_weight, logistic(growth * (
   max_weight: 0.2
   center: 500
   growth: 0.01
-precision: fp32                   # fp32 or bf16 (autocast of the model's forward pass)
+precision: fp32                   # fp32, bf16 or auto (bf16 on CUDA): autocast of the model's forward pass
 device: auto                      # auto (cuda if present), cpu or cuda
 threads: 1                        # torch CPU threads (0: torch's default). One thread: on a busy 2-core
                                   # machine two threads contend and run up to 10x slower
@@ -49,5 +49,7 @@ log_every: 10
 checkpoint_every: 100
 progress: true
 resume: false
+prefetch: 0                       # batches drawn ahead on a background thread (0: in the loop). On a 2-core CPU
+                                  # the two variants' processes already use both cores
 jobs: 2                           # variants trained side by side (`variant=all,no_oration`), one process each: each
                                   # trains on one thread, so on a 2-core CPU both take the time of one

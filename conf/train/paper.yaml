@@ -29,7 +29,7 @@ kl:
   max_weight: 0.2
   center: 7500
   growth: 0.005
-precision: fp32
+precision: auto                   # bf16 autocast on CUDA, fp32 on CPU
 device: auto
 threads: 0
 eval:
@@ -40,4 +40,5 @@ log_every: 50
 checkpoint_every: 1000
 progress: true
 resume: false
+prefetch: 4                       # batches drawn ahead on a background thread (pinned memory on CUDA)
 jobs: 1                           # variants trained one after the other (one GPU, or all CPU threads, per run)
