@@ -2,13 +2,22 @@
 RAdam step) on random features for the 75-joint ZEGGS skeleton.
 
 Prints key=value lines: s_per_iter, fwd_s, loss_s, bwd_s, step_s (medians over --repeats after one warm-up
-iteration), precision, threads, batch, window; with --curve N, also the loss of an N-iteration run from the
-same seed in fp32 and in bf16 (curve_fp32 / curve_bf16, comma-separated, every iteration) on the same batches.
-Usage: python benchmarks/train_step.py [--precision fp32|bf16] [--threads 2] [--repeats 3] [--curve 0]
+iteration), projected_hours_120k (the paper's 120k iterations at s_per_iter), precision, device, threads,
+batch, window; s_per_iter_reference and speedup_vs_reference: the same iteration in fp32 with the decoder
+written as a plain frame loop of nn modules (`reference_unroll`: concatenate, normalise, Linear, ELU, one
+nn.GRU step, Linear, character update, per frame), as the paper's model is first written, and
+max_abs_err_vs_reference (the fp32 pose output of the project's loop against it, same weights and batch).
+With --curve N, also the loss of an N-iteration run from the same seed in fp32 and in bf16 (curve_fp32 /
+curve_bf16, every iteration, on the same batches; --curve-batch / --curve-window make it cheaper) and
+curve_max_rel_diff (largest |bf16 - fp32| / fp32 over the iterations) and curve_final_rel_diff (of the
+means over the last tenth).
+Usage: python benchmarks/train_step.py [--precision fp32|bf16] [--device cpu|cuda] [--threads 2] [--repeats 3]
+       [--curve 0] [--skip-reference]
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -20,7 +29,7 @@ from omegaconf import OmegaConf
 from pipeline.config import compose
 from pipeline.data.windows import FeatureStore, WindowSampler, select_clips
 from pipeline.data.zeggs_skeleton import zeggs_skeleton
-from pipeline.model.zeggs import build_model
+from pipeline.model.zeggs import _safe_std, build_model, gaze_in_root_space, integrate_root
 from pipeline.motion.features import input_dim
 from pipeline.train import LossFn, autocast, forward, to_tensors
 
@@ -61,61 +70,134 @@ def setup(precision: str, batch: int, window: int, seed: int = 0):
     return model, opt, loss_fn, sampler
 
 
-def iteration(model, opt, loss_fn, batch_t, precision: str, it: int) -> tuple[dict[str, float], float]:
+def reference_unroll(model, speech, style, first_pose, root_pos, root_rot, gaze_target):
+    """`ZeroEGGS.unroll` as a plain frame loop of the model's own nn modules (the speed reference)."""
+    dec, lay = model.generator.decoder, model.layout
+    batch, frames, _ = speech.shape
+    if style.dim() == 2:
+        style = style[:, None, :].expand(batch, frames, style.shape[-1])
+    in_std = _safe_std(model.anim_input_std)
+
+    def pose_input(pose, rpos, rrot):
+        return (torch.cat([pose, gaze_in_root_space(gaze_target, rpos, rrot)], -1) - model.anim_input_mean) / in_std
+
+    state = model.generator.initializer(pose_input(first_pose, root_pos, root_rot), style[:, 0])
+    poses, rposes, rrots = [first_pose], [root_pos], [root_rot]
+    pose, rpos, rrot = first_pose, root_pos, root_rot
+    for i in range(1, frames):
+        x = torch.cat([pose_input(pose, rpos, rrot), speech[:, i], style[:, i]], -1)
+        h, state = dec.gru(torch.cat([torch.nn.functional.elu(dec.inp(x)), x], -1)[:, None], state)
+        out = dec.out(h[:, 0])
+        if dec.style_skip is not None:
+            out = out + dec.style_skip(style[:, i])
+        pose = out * model.anim_output_std + model.anim_output_mean
+        rpos, rrot = integrate_root(rpos, rrot, pose[:, lay.root_vel], pose[:, lay.root_vrt], model.dt)
+        poses.append(pose), rposes.append(rpos), rrots.append(rrot)
+    return {"pose": torch.stack(poses, 1), "root_pos": torch.stack(rposes, 1), "root_rot": torch.stack(rrots, 1)}
+
+
+def _sync(device: torch.device) -> float:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return time.perf_counter()
+
+
+def iteration(model, opt, loss_fn, batch_t, precision: str, it: int,
+              device: torch.device = torch.device("cpu")) -> tuple[dict[str, float], float]:
     """One timed training iteration; returns the phase times and the loss."""
-    t0 = time.perf_counter()
-    with autocast(torch.device("cpu"), precision):
+    t0 = _sync(device)
+    with autocast(device, precision):
         out = forward(model, batch_t, 1.0)
-    t1 = time.perf_counter()
+    t1 = _sync(device)
     loss, _ = loss_fn(out, batch_t, it)
-    t2 = time.perf_counter()
+    t2 = _sync(device)
     opt.zero_grad(set_to_none=True)
     loss.backward()
-    t3 = time.perf_counter()
+    t3 = _sync(device)
     opt.step()
-    t4 = time.perf_counter()
+    t4 = _sync(device)
     return {"fwd_s": t1 - t0, "loss_s": t2 - t1, "bwd_s": t3 - t2, "step_s": t4 - t3}, loss.item()
 
 
-def main() -> None:
-    """Time the training iteration and optionally compare short fp32 / bf16 loss curves."""
-    parser = argparse.ArgumentParser(description=main.__doc__)
-    parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"])
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--batch", type=int, default=32)
-    parser.add_argument("--window", type=int, default=256)
-    parser.add_argument("--curve", type=int, default=0, help="iterations of the fp32-vs-bf16 loss comparison")
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-
-    model, opt, loss_fn, sampler = setup(args.precision, args.batch, args.window)
+def time_iterations(model, opt, loss_fn, sampler, precision: str, batch: int, repeats: int,
+                    device: torch.device) -> dict[str, float]:
+    """Median phase times (and s_per_iter) over `repeats` iterations after one warm-up."""
     rng = np.random.default_rng(0)
     phases: dict[str, list[float]] = {}
-    for k in range(args.repeats + 1):
-        b = to_tensors(sampler.sample(args.batch, rng), torch.device("cpu"))
-        times, _ = iteration(model, opt, loss_fn, b, args.precision, k)
+    for k in range(repeats + 1):
+        b = to_tensors(sampler.sample(batch, rng), device)
+        times, _ = iteration(model, opt, loss_fn, b, precision, k, device)
         if k:  # the first iteration warms up allocator and kernels
             for key, v in times.items():
                 phases.setdefault(key, []).append(v)
     med = {k: statistics.median(v) for k, v in phases.items()}
-    print(f"s_per_iter={statistics.median([sum(x) for x in zip(*phases.values())]):.3f}")
+    med["s_per_iter"] = statistics.median([sum(x) for x in zip(*phases.values())])
+    return med
+
+
+def main() -> None:
+    """Time the training iteration, its plain-loop reference, and optionally fp32 / bf16 loss curves."""
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--precision", default="fp32", choices=["fp32", "bf16"])
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--window", type=int, default=256)
+    parser.add_argument("--skip-reference", action="store_true", help="skip the slow plain-loop reference")
+    parser.add_argument("--curve", type=int, default=0, help="iterations of the fp32-vs-bf16 loss comparison")
+    parser.add_argument("--curve-batch", type=int, default=None, help="batch of the curve runs (default --batch)")
+    parser.add_argument("--curve-window", type=int, default=None, help="window of the curve runs (default --window)")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    print(f"loadavg_1min_start={os.getloadavg()[0]:.2f}")
+
+    model, opt, loss_fn, sampler = setup(args.precision, args.batch, args.window)
+    model.to(device)
+    med = time_iterations(model, opt, loss_fn, sampler, args.precision, args.batch, args.repeats, device)
+    print(f"s_per_iter={med['s_per_iter']:.3f}")
     for key in ("fwd_s", "loss_s", "bwd_s", "step_s"):
         print(f"{key}={med[key]:.3f}")
-    print(f"precision={args.precision}")
-    print(f"threads={args.threads}")
-    print(f"batch={args.batch}")
-    print(f"window={args.window}")
+    print(f"projected_hours_120k={med['s_per_iter'] * 120000 / 3600:.1f}")
+    for key, value in (("precision", args.precision), ("device", args.device), ("threads", args.threads),
+                       ("batch", args.batch), ("window", args.window)):
+        print(f"{key}={value}")
+
+    if not args.skip_reference:
+        model, opt, loss_fn, sampler = setup("fp32", args.batch, args.window)
+        model.to(device)
+        b = to_tensors(sampler.sample(args.batch, np.random.default_rng(0)), device)
+        with torch.no_grad():
+            fast = forward(model.eval(), b, 0.0)["pose"]
+            model.unroll_folded = lambda *a: reference_unroll(model, *a)  # forward() now runs the plain loop
+            plain = forward(model, b, 0.0)["pose"]
+        model.train()
+        ref = time_iterations(model, opt, loss_fn, sampler, "fp32", args.batch, args.repeats, device)
+        print(f"s_per_iter_reference={ref['s_per_iter']:.3f}")
+        print(f"speedup_vs_reference={ref['s_per_iter'] / med['s_per_iter']:.2f}")
+        print(f"max_abs_err_vs_reference={(fast - plain).abs().max().item():.3g}")
 
     if args.curve:
+        batch, window = args.curve_batch or args.batch, args.curve_window or args.window
+        curves = {}
         for precision in ("fp32", "bf16"):
-            model, opt, loss_fn, sampler = setup(precision, args.batch, args.window)
+            model, opt, loss_fn, sampler = setup(precision, batch, window)
+            model.to(device)
             rng = np.random.default_rng(1)
             losses = []
             for k in range(args.curve):
-                b = to_tensors(sampler.sample(args.batch, rng), torch.device("cpu"))
-                losses.append(iteration(model, opt, loss_fn, b, precision, k)[1])
+                b = to_tensors(sampler.sample(batch, rng), device)
+                losses.append(iteration(model, opt, loss_fn, b, precision, k, device)[1])
+            curves[precision] = np.array(losses)
             print(f"curve_{precision}=" + ",".join(f"{x:.4f}" for x in losses))
+        rel = np.abs(curves["bf16"] - curves["fp32"]) / np.abs(curves["fp32"])
+        tail = max(1, args.curve // 10)
+        print(f"curve_batch={batch}")
+        print(f"curve_window={window}")
+        print(f"curve_max_rel_diff={rel.max():.4f}")
+        print(f"curve_final_rel_diff={abs(curves['bf16'][-tail:].mean() / curves['fp32'][-tail:].mean() - 1):.4f}")
+    print(f"loadavg_1min_end={os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -159,6 +159,7 @@ def test_ddp_two_processes_gloo(features, tmp_path):
     assert len(ck["rng"]) == 2 and ck["sampler"][0] != ck["sampler"][1]
 
 
+@pytest.mark.slow
 def test_variants_side_by_side_equal_each_trained_alone(features, tmp_path):
     _params_file(features, tmp_path, "train.iters=6", "train.checkpoint_every=3", "train.jobs=2")
     both = _run(tmp_path, "variant=all,no_oration")
