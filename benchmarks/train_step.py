@@ -12,7 +12,8 @@ curve_bf16, every iteration, on the same batches; --curve-batch / --curve-window
 curve_max_rel_diff (largest |bf16 - fp32| / fp32 over the iterations) and curve_final_rel_diff (of the
 means over the last tenth).
 Usage: python benchmarks/train_step.py [--precision fp32|bf16] [--device cpu|cuda] [--threads 2] [--repeats 3]
-       [--curve 0] [--skip-reference]
+       [--curve 0] [--skip-reference]; the default pipeline's iteration:
+       python benchmarks/train_step.py --model tiny --train ci --batch 16 --window 64 --threads 1
 """
 from __future__ import annotations
 
@@ -54,9 +55,13 @@ def random_store(frames_per_clip: int = 3000, clips: int = 4, seed: int = 0) -> 
                         skeleton={"names": list(sk.names), "parents": [int(p) for p in sk.parents]}, stats=stats)
 
 
+MODEL = {"model": "zeggs", "train": "paper"}  # --model tiny --train ci: the default pipeline's setting
+
+
 def setup(precision: str, batch: int, window: int, seed: int = 0):
-    """Model, optimiser, loss and sampler of the paper configuration."""
-    cfg = OmegaConf.to_container(compose(["model=zeggs", "train=paper", f"train.precision={precision}"]), resolve=True)
+    """Model, optimiser, loss and sampler of the configuration in MODEL (the paper's by default)."""
+    cfg = OmegaConf.to_container(compose([f"model={MODEL['model']}", f"train={MODEL['train']}",
+                                          f"train.precision={precision}"]), resolve=True)
     tcfg = cfg["train"]
     store = random_store()
     torch.manual_seed(seed)
@@ -145,10 +150,13 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--window", type=int, default=256)
     parser.add_argument("--skip-reference", action="store_true", help="skip the slow plain-loop reference")
+    parser.add_argument("--model", default="zeggs", help="conf/model group (tiny: the default pipeline's model)")
+    parser.add_argument("--train", default="paper", help="conf/train group (its loss settings are used)")
     parser.add_argument("--curve", type=int, default=0, help="iterations of the fp32-vs-bf16 loss comparison")
     parser.add_argument("--curve-batch", type=int, default=None, help="batch of the curve runs (default --batch)")
     parser.add_argument("--curve-window", type=int, default=None, help="window of the curve runs (default --window)")
     args = parser.parse_args()
+    MODEL.update(model=args.model, train=args.train)
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     print(f"loadavg_1min_start={os.getloadavg()[0]:.2f}")
@@ -160,7 +168,7 @@ def main() -> None:
     for key in ("fwd_s", "loss_s", "bwd_s", "step_s"):
         print(f"{key}={med[key]:.3f}")
     print(f"projected_hours_120k={med['s_per_iter'] * 120000 / 3600:.1f}")
-    for key, value in (("precision", args.precision), ("device", args.device), ("threads", args.threads),
+    for key, value in (("model", args.model), ("precision", args.precision), ("device", args.device), ("threads", args.threads),
                        ("batch", args.batch), ("window", args.window)):
         print(f"{key}={value}")
 
