@@ -2,8 +2,9 @@
 RAdam step) on random features for the 75-joint ZEGGS skeleton.
 
 Prints key=value lines: s_per_iter, fwd_s, loss_s, bwd_s, step_s (medians over --repeats after one warm-up
-iteration), projected_hours_120k (the paper's 120k iterations at s_per_iter), precision, device, threads,
-batch, window; s_per_iter_reference and speedup_vs_reference: the same iteration in fp32 with the decoder
+iteration), cpu_s_per_iter (the process's CPU time: steadier than wall time on a shared machine),
+projected_hours_120k (the paper's 120k iterations at s_per_iter), model, precision, device, threads, batch,
+window; s_per_iter_reference and speedup_vs_reference: the same iteration in fp32 with the decoder
 written as a plain frame loop of nn modules (`reference_unroll`: concatenate, normalise, Linear, ELU, one
 nn.GRU step, Linear, character update, per frame), as the paper's model is first written, and
 max_abs_err_vs_reference (the fp32 pose output of the project's loop against it, same weights and batch).
@@ -129,14 +130,18 @@ def time_iterations(model, opt, loss_fn, sampler, precision: str, batch: int, re
     """Median phase times (and s_per_iter) over `repeats` iterations after one warm-up."""
     rng = np.random.default_rng(0)
     phases: dict[str, list[float]] = {}
+    cpu = []
     for k in range(repeats + 1):
         b = to_tensors(sampler.sample(batch, rng), device)
+        c0 = time.process_time()
         times, _ = iteration(model, opt, loss_fn, b, precision, k, device)
         if k:  # the first iteration warms up allocator and kernels
+            cpu.append(time.process_time() - c0)
             for key, v in times.items():
                 phases.setdefault(key, []).append(v)
     med = {k: statistics.median(v) for k, v in phases.items()}
     med["s_per_iter"] = statistics.median([sum(x) for x in zip(*phases.values())])
+    med["cpu_s_per_iter"] = statistics.median(cpu)
     return med
 
 
@@ -165,6 +170,7 @@ def main() -> None:
     model.to(device)
     med = time_iterations(model, opt, loss_fn, sampler, args.precision, args.batch, args.repeats, device)
     print(f"s_per_iter={med['s_per_iter']:.3f}")
+    print(f"cpu_s_per_iter={med['cpu_s_per_iter']:.3f}")
     for key in ("fwd_s", "loss_s", "bwd_s", "step_s"):
         print(f"{key}={med[key]:.3f}")
     print(f"projected_hours_120k={med['s_per_iter'] * 120000 / 3600:.1f}")
@@ -183,6 +189,7 @@ def main() -> None:
         model.train()
         ref = time_iterations(model, opt, loss_fn, sampler, "fp32", args.batch, args.repeats, device)
         print(f"s_per_iter_reference={ref['s_per_iter']:.3f}")
+        print(f"cpu_s_per_iter_reference={ref['cpu_s_per_iter']:.3f}")
         print(f"speedup_vs_reference={ref['s_per_iter'] / med['s_per_iter']:.2f}")
         print(f"max_abs_err_vs_reference={(fast - plain).abs().max().item():.3g}")
 
