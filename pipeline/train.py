@@ -463,7 +463,11 @@ def train_variants(variants: Sequence[str], overrides: Sequence[str], jobs: int)
     of one. Returns the first non-zero exit status (the others are stopped, checkpointing), else 0.
     """
     pending, running, code = list(variants), {}, 0
-    old = signal.signal(signal.SIGTERM, lambda signum, frame: [p.send_signal(signum) for p in running.values()])
+    # SIGTERM is passed on, each child checkpoints and exits; Ctrl-C already reaches the children (one process
+    # group), so here it only keeps this process waiting for their checkpoints instead of leaving them orphaned.
+    old = {signal.SIGTERM: signal.signal(signal.SIGTERM, lambda signum, frame: [p.send_signal(signum)
+                                                                               for p in running.values()]),
+           signal.SIGINT: signal.signal(signal.SIGINT, lambda signum, frame: pending.clear())}
     try:
         while pending or running:
             while pending and len(running) < max(1, jobs) and not code:
@@ -484,7 +488,8 @@ def train_variants(variants: Sequence[str], overrides: Sequence[str], jobs: int)
                     for other in running.values():
                         other.terminate()
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for signum, handler in old.items():
+            signal.signal(signum, handler)
     return code
 
 

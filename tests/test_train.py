@@ -174,6 +174,18 @@ def test_variants_side_by_side_equal_each_trained_alone(features, tmp_path):
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "nonsense" in res.stderr
 
 
+@pytest.mark.slow
+def test_sigterm_to_the_side_by_side_run_checkpoints_every_variant(features, tmp_path):
+    _params_file(features, tmp_path, "train.iters=400", "train.checkpoint_every=2", "train.jobs=2")
+    proc = _run(tmp_path, "variant=all,no_oration", wait=False)
+    for v in ("all", "no_oration"):
+        _wait_for_checkpoint(tmp_path / "models" / v / "checkpoint.pt", proc, 2)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM
+    for v in ("all", "no_oration"):
+        assert 2 <= load_checkpoint(tmp_path / "models" / v / "checkpoint.pt")["iteration"] < 400
+
+
 def test_cli_errors_are_one_line(tmp_path):
     res = _run(tmp_path, "variant=all", f"train.features_dir={tmp_path / 'nowhere'}")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "anim.npy" in res.stderr
