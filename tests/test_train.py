@@ -206,11 +206,14 @@ def test_ci_default_learns_on_the_synthetic_corpus(tmp_path):
 
 def test_precision_auto_is_bf16_on_cuda_only():
     import contextlib
+    import warnings
 
     from pipeline.train import autocast
 
     assert isinstance(autocast(torch.device("cpu"), "auto"), contextlib.nullcontext)
-    on_cuda = autocast(torch.device("cuda"), "auto")
+    with warnings.catch_warnings():  # without a GPU torch warns that CUDA autocast is disabled
+        warnings.simplefilter("ignore")
+        on_cuda = autocast(torch.device("cuda"), "auto")
     assert isinstance(on_cuda, torch.autocast) and on_cuda.fast_dtype == torch.bfloat16
     with pytest.raises(UserError, match="fp32, bf16 or auto"):
         autocast(torch.device("cpu"), "fp16")
