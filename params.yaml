@@ -562,6 +562,8 @@ train:
   checkpoint_every: 100
   progress: true
   resume: false
+  prefetch: 0
+  jobs: 2
 generate:
   checkpoint: models/all/checkpoint.pt
   audio: null

@@ -83,6 +83,17 @@ def test_resume_equals_an_uninterrupted_run(features, tmp_path):
         train(_cfg(features, "train.iters=8", "train.resume=true", "train.window=40"), "all", parts)
 
 
+def test_prefetch_thread_gives_the_same_run_and_resumes_exactly(features, tmp_path):
+    plain = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=0"), "all", tmp_path / "a")
+    ahead = tmp_path / "b"
+    train(_cfg(features, "train.iters=4", "train.checkpoint_every=2", "train.prefetch=3"), "all", ahead)
+    resumed = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=3",
+                         "train.resume=true"), "all", ahead)
+    a, b = load_checkpoint(tmp_path / "a" / "checkpoint.pt"), load_checkpoint(ahead / "checkpoint.pt")
+    assert _same_state(a["model"], b["model"]) and a["sampler"] == b["sampler"]  # the thread's lead is not saved
+    assert plain["final_loss"] == resumed["final_loss"]
+
+
 def _params_file(features: Path, folder: Path, *extra: str) -> None:
     cfg = _cfg(features, f"train.out_dir={folder / 'models'}", *extra)
     (folder / "params.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
@@ -148,6 +159,33 @@ def test_ddp_two_processes_gloo(features, tmp_path):
     assert len(ck["rng"]) == 2 and ck["sampler"][0] != ck["sampler"][1]
 
 
+@pytest.mark.slow
+def test_variants_side_by_side_equal_each_trained_alone(features, tmp_path):
+    _params_file(features, tmp_path, "train.iters=6", "train.checkpoint_every=3", "train.jobs=2")
+    both = _run(tmp_path, "variant=all,no_oration")
+    assert both.returncode == 0, both.stderr
+    together = {v: load_checkpoint(tmp_path / "models" / v / "checkpoint.pt") for v in ("all", "no_oration")}
+    for v in ("all", "no_oration"):
+        alone = train(_cfg(features, "train.iters=6", "train.checkpoint_every=3"), v, tmp_path / "alone" / v)
+        assert _same_state(together[v]["model"], load_checkpoint(tmp_path / "alone" / v / "checkpoint.pt")["model"])
+        assert json.loads((tmp_path / "models" / v / "metrics.json").read_text())["final_loss"] == alone["final_loss"]
+    assert not _same_state(together["all"]["model"], together["no_oration"]["model"])
+    res = _run(tmp_path, "variant=all,nonsense")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "nonsense" in res.stderr
+
+
+@pytest.mark.slow
+def test_sigterm_to_the_side_by_side_run_checkpoints_every_variant(features, tmp_path):
+    _params_file(features, tmp_path, "train.iters=400", "train.checkpoint_every=2", "train.jobs=2")
+    proc = _run(tmp_path, "variant=all,no_oration", wait=False)
+    for v in ("all", "no_oration"):
+        _wait_for_checkpoint(tmp_path / "models" / v / "checkpoint.pt", proc, 2)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=120) == 128 + signal.SIGTERM
+    for v in ("all", "no_oration"):
+        assert 2 <= load_checkpoint(tmp_path / "models" / v / "checkpoint.pt")["iteration"] < 400
+
+
 def test_cli_errors_are_one_line(tmp_path):
     res = _run(tmp_path, "variant=all", f"train.features_dir={tmp_path / 'nowhere'}")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "anim.npy" in res.stderr
@@ -164,3 +202,18 @@ def test_ci_default_learns_on_the_synthetic_corpus(tmp_path):
     metrics = train(compose(["train.progress=false"]), "all", tmp_path / "all")
     assert metrics["final_loss"] < metrics["first_loss"]
     assert metrics["heldout_loss"] < metrics["heldout_mean_pose_loss"]
+
+
+def test_precision_auto_is_bf16_on_cuda_only():
+    import contextlib
+    import warnings
+
+    from pipeline.train import autocast
+
+    assert isinstance(autocast(torch.device("cpu"), "auto"), contextlib.nullcontext)
+    with warnings.catch_warnings():  # without a GPU torch warns that CUDA autocast is disabled
+        warnings.simplefilter("ignore")
+        on_cuda = autocast(torch.device("cuda"), "auto")
+    assert isinstance(on_cuda, torch.autocast) and on_cuda.fast_dtype == torch.bfloat16
+    with pytest.raises(UserError, match="fp32, bf16 or auto"):
+        autocast(torch.device("cpu"), "fp16")
