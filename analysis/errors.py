@@ -6,7 +6,7 @@ standard library: `analysis` shares them without pulling in torch or any of the 
 from __future__ import annotations
 
 from pipeline.cli import entry_point
-from pipeline.errors import UserError
+from pipeline.errors import UserError, reason
 from pipeline.io import atomic_dir, atomic_path
 
-__all__ = ["UserError", "atomic_dir", "atomic_path", "entry_point"]
+__all__ = ["UserError", "atomic_dir", "atomic_path", "entry_point", "reason"]

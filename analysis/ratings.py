@@ -9,13 +9,15 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from analysis.errors import UserError
+from analysis.errors import UserError, reason
 from analysis.options import Options
 
 log = logging.getLogger(__name__)
 
 COLUMNS = ("study", "dataset", "participant", "page", "system", "style", "rating")
 CELL_KEY = ("participant", "page", "system", "style")
+# Beyond this a "rating" is a typo or a corrupt cell: its sums of squares (1e308 squared) overflow to inf.
+MAX_ABS_RATING = 1e9
 
 
 @dataclass
@@ -60,7 +62,7 @@ def read_ratings(path: str | Path) -> pd.DataFrame:
     except pd.errors.EmptyDataError:
         raise UserError("the file is empty", path) from None
     except (pd.errors.ParserError, UnicodeDecodeError, OSError) as err:
-        raise UserError(f"not a readable CSV ({str(err).splitlines()[0]})", path) from None
+        raise UserError(f"not a readable CSV ({reason(err)})", path) from None
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in COLUMNS if c not in df.columns]
     if missing:
@@ -74,6 +76,11 @@ def read_ratings(path: str | Path) -> pd.DataFrame:
     if bad.any():
         i = int(np.flatnonzero(bad.to_numpy())[0])
         raise UserError(f"line {df['line'].iat[i]}: rating {df['rating'].iat[i]!r} is not a finite number", path)
+    huge = np.abs(rating.to_numpy(dtype=float)) > MAX_ABS_RATING
+    if huge.any():
+        i = int(np.flatnonzero(huge)[0])
+        raise UserError(f"line {df['line'].iat[i]}: rating {df['rating'].iat[i]!r} is beyond +-{MAX_ABS_RATING:g} "
+                        "(no rating scale reaches it)", path)
     df["rating"] = rating.astype(float)
     for col in ("study", "dataset", "participant", "page", "system"):
         empty = df[col] == ""

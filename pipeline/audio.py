@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, reason
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +31,12 @@ log = logging.getLogger(__name__)
 _BS1770_BLOCK_S = 0.4
 # BS.1770 absolute gate: anything quieter is treated as silence and left as it is.
 _ABSOLUTE_GATE_LUFS = -70.0
+# Plausible file sample rates: a header outside them is corrupt (0 Hz once ended `generate` in a
+# ZeroDivisionError inside librosa.resample), and resampling from it would invent or drop everything.
+_MIN_RATE_HZ, _MAX_RATE_HZ = 1000, 768_000
+# Float files may exceed full scale a little; beyond this the samples are garbage whose squares and STFT
+# overflow float32 (a corrupt float header reads 1e38 "samples"), so the features would be inf or NaN.
+_MAX_ABS_SAMPLE = 1000.0
 
 
 def warm_librosa() -> None:
@@ -69,7 +75,7 @@ def _read(path: Path) -> tuple[np.ndarray, int]:
                 warnings.simplefilter("ignore")
                 data, sr = librosa.load(str(path), sr=None, mono=False)
         except Exception:
-            raise UserError(f"cannot read audio ({str(sf_err).splitlines()[0]})", path) from None
+            raise UserError(f"cannot read audio ({reason(sf_err)})", path) from None
         data = np.asarray(data, dtype=np.float32)
         return (data[:, None] if data.ndim == 1 else data.T), int(sr)
 
@@ -80,10 +86,15 @@ def read_audio(path: str | Path) -> tuple[np.ndarray, int]:
     if not path.is_file():
         raise UserError("audio file not found", path)
     data, sr = _read(path)
+    if not _MIN_RATE_HZ <= sr <= _MAX_RATE_HZ:
+        raise UserError(f"sample rate {sr} Hz is outside {_MIN_RATE_HZ}..{_MAX_RATE_HZ} Hz (corrupt header?)", path)
     if data.size == 0 or data.shape[0] == 0:
         raise UserError("audio file holds no samples", path)
     if not np.all(np.isfinite(data)):
         raise UserError("audio holds NaN or infinite samples", path)
+    peak = float(np.abs(data).max())
+    if peak > _MAX_ABS_SAMPLE:
+        raise UserError(f"samples reach {peak:.3g}, beyond +-{_MAX_ABS_SAMPLE:g} full scale (corrupt file?)", path)
     return np.ascontiguousarray(data.mean(axis=1, dtype=np.float64), dtype=np.float32), sr
 
 

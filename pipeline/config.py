@@ -6,7 +6,7 @@ from typing import Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, reason
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF_DIR = ROOT / "conf"
@@ -23,7 +23,7 @@ def compose(overrides: Sequence[str] = ()) -> DictConfig:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             return hydra_compose(config_name="config", overrides=list(overrides))
     except HydraException as err:
-        raise UserError(f"bad override: {err}".splitlines()[0]) from None
+        raise UserError(f"bad override: {reason(err)}") from None
 
 
 def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = None) -> DictConfig:
@@ -36,7 +36,10 @@ def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = 
     if bad:
         raise UserError(f"overrides must look like key=value, got {bad[0]!r}")
     if overrides:
-        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+        try:
+            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+        except Exception as err:  # omegaconf and yaml grammar errors of a value (`style=[a`)
+            raise UserError(f"bad override: {reason(err)}") from None
     return cfg  # type: ignore[return-value]
 
 

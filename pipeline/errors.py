@@ -10,3 +10,9 @@ class UserError(Exception):
     def __init__(self, message: str, path: str | Path | None = None) -> None:
         self.path = None if path is None else str(path)
         super().__init__(f"{self.path}: {message}" if self.path else message)
+
+
+def reason(err: BaseException, limit: int = 120) -> str:
+    """The first line of an exception's message for a one-line UserError (its type when the message is empty)."""
+    lines = str(err).strip().splitlines()
+    return (lines[0] if lines else type(err).__name__)[:limit]

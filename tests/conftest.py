@@ -6,12 +6,22 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from pipeline.audio import warm_librosa
 
 # Loaded by pytest's main process before xdist starts its workers: librosa's numba cache is written once,
 # not by two workers at the same time (which can leave a cache that segfaults when loaded).
 warm_librosa()
+
+# Property tests: a CI-sized run by default; HYPOTHESIS_PROFILE=long for a deeper local run. The deadline
+# catches a reader gone quadratic, with room for this loaded 2-core machine; the example database lives in
+# .hypothesis/ (git-ignored), never in the repository.
+settings.register_profile("ci", max_examples=100, deadline=5000,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+settings.register_profile("long", max_examples=2000, deadline=20000,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = Path(os.environ.get("ZEGGS_SHARED", ROOT.parent / "shared"))

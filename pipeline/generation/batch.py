@@ -16,7 +16,7 @@ import pandas as pd
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, reason
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +61,7 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
     try:
         table = pd.read_csv(csv_path, dtype=str, keep_default_na=False, skipinitialspace=True)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise UserError(f"cannot read batch CSV ({str(err).splitlines()[0]})", csv_path) from None
+        raise UserError(f"cannot read batch CSV ({reason(err)})", csv_path) from None
     table.columns = [c.strip() for c in table.columns]
     missing = [c for c in REQUIRED if c not in table.columns]
     if missing:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, reason
 from pipeline.model.zeggs import ZeroEGGS, build_model
 from pipeline.motion.skeleton import Skeleton
 
@@ -43,6 +43,58 @@ def model_config(ckpt: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
+def _skeleton(sk: Any, path: Path) -> Skeleton:
+    """The checkpoint's skeleton, checked: unique names, parents before children, finite (J, 3) offsets."""
+    try:
+        names = [str(n) for n in sk["names"]]
+        parents = np.asarray(sk["parents"])
+        offsets = np.asarray(sk["offsets"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError, IndexError) as err:
+        raise UserError(f"checkpoint skeleton is malformed ({reason(err)})", path) from None
+    J = len(names)
+    if J == 0 or len(set(names)) != J:
+        raise UserError("checkpoint skeleton needs unique joint names", path)
+    if parents.shape != (J,) or not np.issubdtype(parents.dtype, np.integer) or parents[0] != -1 or bool(
+            ((parents[1:] < 0) | (parents[1:] >= np.arange(1, J))).any()):
+        raise UserError(f"checkpoint skeleton parents must be {J} integers, -1 first, each before its child", path)
+    if offsets.shape != (J, 3) or not np.isfinite(offsets).all():
+        raise UserError(f"checkpoint skeleton offsets must be finite, shape ({J}, 3), got {offsets.shape}", path)
+    return Skeleton(names, parents.astype(np.int64), offsets)
+
+
+def _state_dict(state: Any, path: Path) -> dict[str, torch.Tensor]:
+    """The weights, checked: a dict of finite tensors (NaN weights would generate NaN motion silently)."""
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise UserError("checkpoint `model` is not a state dict of tensors", path)
+    bad = [k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise UserError(f"checkpoint weights hold NaN or infinite values ({bad[0]})", path)
+    return state
+
+
+def _build(cfg: dict[str, Any], state: dict[str, torch.Tensor], path: Path) -> ZeroEGGS:
+    """The model of `cfg` with `state` loaded; built on the meta device first, so that a corrupt config
+    (a hidden size of 10**12) is refused by its shapes before any memory is allocated."""
+    try:
+        dt = float(cfg.get("dt", 1.0 / 60.0))
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be positive, got {dt}")
+        with torch.device("meta"):
+            probe = build_model(cfg, dt=dt)
+        expected = {k: tuple(v.shape) for k, v in probe.state_dict().items()}
+        got = {k: tuple(v.shape) for k, v in state.items()}
+        if expected != got:
+            diff = sorted(set(expected.items()) ^ set(got.items()))[0][0]
+            raise ValueError(f"weights disagree with model_cfg at {diff!r}")
+        model = build_model(cfg, dt=dt)
+        model.load_state_dict(state)
+    except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, OverflowError, ZeroDivisionError,
+            MemoryError, AssertionError) as err:  # the model code asserts on impossible sizes
+        raise UserError(f"checkpoint does not match the model code ({reason(err)})",
+                        path) from None
+    return model
+
+
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loaded:
     """Load `model`, `model_cfg` and `skeleton` from a checkpoint (weights_only); UserError if unusable."""
     path = Path(path)
@@ -51,21 +103,20 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
     if not path.is_file():
         raise UserError("checkpoint not found (train it first: `dvc repro`, or pass checkpoint=PATH)", path)
     try:
+        # weights_only: a checkpoint is data, never code (a pickle's __reduce__ payload is refused unrun)
         ckpt = torch.load(path, map_location=device, weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt or foreign file
-        raise UserError(f"cannot read checkpoint ({str(err).splitlines()[0][:120]})", path) from None
+        raise UserError(f"cannot read checkpoint ({reason(err)})", path) from None
     if not isinstance(ckpt, dict) or any(k not in ckpt for k in REQUIRED_KEYS) or not (
             "model_cfg" in ckpt or "model_config" in ckpt):
-        have = sorted(ckpt) if isinstance(ckpt, dict) else type(ckpt).__name__
+        have = sorted(map(str, ckpt)) if isinstance(ckpt, dict) else type(ckpt).__name__
         raise UserError(f"not a ZeroEGGS checkpoint: needs model, model_cfg, skeleton; has {have}", path)
-    cfg = model_config(ckpt)
-    sk = ckpt["skeleton"]
-    skeleton = Skeleton(list(sk["names"]), np.asarray(sk["parents"]), np.asarray(sk["offsets"], dtype=np.float64))
     try:
-        model = build_model(cfg, dt=float(cfg.get("dt", 1.0 / 60.0)))
-        model.load_state_dict(ckpt["model"])
-    except (KeyError, RuntimeError, ValueError, TypeError) as err:
-        raise UserError(f"checkpoint does not match the model code ({str(err).splitlines()[0][:120]})", path) from None
+        cfg = model_config(ckpt)
+    except (TypeError, ValueError, KeyError) as err:
+        raise UserError(f"checkpoint model config is malformed ({reason(err)})", path) from None
+    skeleton = _skeleton(ckpt["skeleton"], path)
+    model = _build(cfg, _state_dict(ckpt["model"], path), path)
     if model.layout.n_joints != skeleton.num_joints:
         raise UserError(f"checkpoint model has {model.layout.n_joints} joints, its skeleton {skeleton.num_joints}",
                         path)

@@ -39,6 +39,9 @@ _FRAME_TIME_RE = re.compile(r"^\s*Frame\s+Time\s*:\s*(\S+)\s*$")
 _RATE_SNAP_REL = 1e-4
 # Above this magnitude (after scaling by 10**precision) the integer digit formatter could lose exactness.
 _FAST_FORMAT_LIMIT = 2.0**52
+# Plausible frame times (1 to 10,000 fps; one-pose files often say 1 s). Outside them a header is corrupt,
+# and resampling would divide by an infinite rate (5e-324 s) or make billions of frames (1e300 s).
+_MIN_FRAME_TIME, _MAX_FRAME_TIME = 1e-4, 1.0
 _NEG_ZERO_RE = re.compile(r"(?<![0-9.])-(0(?:\.0*)?)(?=[ \n])")
 
 
@@ -409,6 +412,9 @@ def read_bvh(path: str | Path) -> BVH:
         raise UserError(f"line {lineno}: bad frame time '{values['Frame Time']}'", path) from None
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise UserError(f"line {lineno}: frame time must be positive, found '{values['Frame Time']}'", path)
+    if not _MIN_FRAME_TIME <= frame_time <= _MAX_FRAME_TIME:
+        raise UserError(f"line {lineno}: frame time {values['Frame Time']} s is outside {_MIN_FRAME_TIME:g}.."
+                        f"{_MAX_FRAME_TIME:g} s ({1 / _MAX_FRAME_TIME:g} to {1 / _MIN_FRAME_TIME:g} fps)", path)
 
     n_channels = sum(len(c) for c in channels)
     body = raw[pos:]
