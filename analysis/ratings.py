@@ -26,11 +26,11 @@ class Run:
 
     study: str
     dataset: str
-    ratings: pd.DataFrame            # rows kept for analysis: participant, page, system, style, rating
+    ratings: pd.DataFrame            # every rating of the run (descriptives): participant, page, system, style, rating
     systems: list[str]               # level order
     styles: list[str]                # level order; [""] for a one-factor study
-    participants: list[str]          # complete participants, order of first appearance
-    cells: np.ndarray                # (participants, systems, styles) mean over pages
+    participants: list[str]          # complete participants (the repeated-measures tests), order of appearance
+    cells: np.ndarray                # (participants, systems, styles) mean over pages, complete cases only
     excluded: list[tuple[str, str]] = field(default_factory=list)  # (participant, missing cells)
 
     @property
@@ -104,7 +104,8 @@ def _validate_run(df: pd.DataFrame, study: str, dataset: str, path: Path) -> Non
 
 
 def build_run(df: pd.DataFrame, study: str, dataset: str, options: Options, path: Path) -> Run:
-    """Validate one run, average pages per participant x cell and handle participants missing a cell."""
+    """Validate one run, average pages per participant x cell and handle participants missing a cell
+    (kept in `ratings`, left out of `cells`: the repeated-measures tests need complete cases)."""
     _validate_run(df, study, dataset, path)
     systems = level_order(df["system"].tolist(), options.system_order)
     styles = level_order(df["style"].tolist(), options.style_order)
@@ -138,7 +139,8 @@ def build_run(df: pd.DataFrame, study: str, dataset: str, options: Options, path
         raise UserError(f"{where} has {len(kept)} participant(s) with every cell rated; at least 2 are needed",
                         path)
     cells = sums[complete] / counts[complete]
-    ratings = df[df["participant"].isin(set(kept))][["participant", "page", "system", "style", "rating"]]
+    # descriptives are over single ratings: a participant who missed a cell still counts everywhere else
+    ratings = df[["participant", "page", "system", "style", "rating"]]
     return Run(study, dataset, ratings.reset_index(drop=True), systems, styles, kept, cells, excluded)
 
 

@@ -23,7 +23,9 @@ NORMALITY_COLUMNS = KEY + ["scope", "system", "style", "W", "p", "computable"]
 ANOVA_COLUMNS = KEY + ["method"] + RM_COLUMNS + ["selected"]
 POSTHOC_COLUMNS = KEY + ["method", "term", "contrast", "estimate", "SE", "df", "t", "p", "adjust"]
 SELECTION_COLUMNS = KEY + ["selected", "reason", "residual_W", "residual_p", "participants", "excluded"]
-EXCLUDED_COLUMNS = KEY + ["participant", "missing_cells"]
+EXCLUDED_COLUMNS = KEY + ["participant", "missing_cells", "ratings_in_descriptives", "left", "reason"]
+# the outputs computed on participant x cell means, i.e. over complete cases only
+CELL_TESTS = "normality; rm_anova; art; emmeans; art_c"
 
 
 @dataclass
@@ -48,7 +50,8 @@ def _with_key(df: pd.DataFrame, run: Run) -> pd.DataFrame:
 
 
 def descriptives(run: Run) -> pd.DataFrame:
-    """n, mean, SD and median over single ratings: per system, and per system x style in a two-factor study."""
+    """n, mean, SD and median over every single rating (participants missing a cell included): per system,
+    and per system x style in a two-factor study."""
     r = run.ratings
     rows = []
     for sys in run.systems:
@@ -61,6 +64,15 @@ def descriptives(run: Run) -> pd.DataFrame:
                 rows.append((sys, sty, x.size, x.mean(), x.std(ddof=1) if x.size > 1 else np.nan, np.median(x)))
     out = pd.DataFrame(rows, columns=["system", "style", "n", "mean", "sd", "median"])
     return _with_key(out, run)
+
+
+def excluded_table(run: Run) -> pd.DataFrame:
+    """Who left which test and why: each participant missing a cell, with the ratings still described."""
+    n = run.ratings["participant"].value_counts()
+    rows = [(pid, missing, int(n.get(pid, 0)), CELL_TESTS,
+             f"no rating for cell(s) {missing}: the repeated-measures tests need every cell (listwise, as afex); "
+             "the ratings stay in descriptives and table") for pid, missing in run.excluded]
+    return pd.DataFrame(rows, columns=EXCLUDED_COLUMNS[len(KEY):])
 
 
 def _long(run: Run) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
@@ -106,7 +118,7 @@ def analyse_run(run: Run, options: Options) -> dict[str, pd.DataFrame]:
     selection = pd.DataFrame([{"selected": method, "reason": reason, "residual_W": w, "residual_p": p,
                                "participants": len(run.participants),
                                "excluded": ";".join(pid for pid, _ in run.excluded)}])
-    excluded = pd.DataFrame(run.excluded, columns=["participant", "missing_cells"])
+    excluded = excluded_table(run)
     return {"descriptives": descriptives(run), "normality": _with_key(norm, run),
             "anova": _with_key(anova, run), "posthoc": _with_key(pd.concat([em, artc], ignore_index=True), run),
             "selection": _with_key(selection, run), "excluded": _with_key(excluded, run)}

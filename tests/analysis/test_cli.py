@@ -58,7 +58,7 @@ def test_posthoc_has_both_families_tukey_by_default(outputs):
 def test_descriptives_over_single_ratings(outputs):
     d = _csv(outputs, "descriptives.csv")
     raw = pd.read_csv(R_DIR / "two_factor_incomplete" / "ratings.csv")
-    raw = raw[raw["participant"] != "P07"]
+    # every rating, P07's included: a participant missing one cell stays in the descriptives
     gt = raw[raw["system"] == "GT"]["rating"]
     row = d[(d["system"] == "GT") & d["style"].isna()].iloc[0]
     assert row["n"] == len(gt) and row["mean"] == gt.mean() and row["sd"] == pytest.approx(gt.std(), rel=1e-15)

@@ -235,3 +235,32 @@ d6 <- simulate("naturalness", "TSG", 11, SYS, mu = c(70, 45, 40, 30), sdv = 15, 
 d6 <- d6[-sample(nrow(d6), 6), ]
 run_design(d6, "unbalanced_one", "system", list(SYS), art_only = TRUE)
 cat("reference written\n")
+
+# 7. an incomplete study, as real rating files are (appended last: the designs above keep their draws):
+# participants who missed pages or single ratings. Descriptives are over EVERY rating (base R aggregate);
+# the repeated-measures tests (afex, ART) over complete cases; excluded.csv lists who lacks a cell.
+d7 <- simulate("style", "ours", 16, c("GT", "ZEGGS", "MG"), mu = c(70, 55, 20), sdv = 15,
+               styles = c("Happy", "Sad", "Old"), per_style = 2)
+drop <- (d7$participant == "P03" & d7$page == 1) |                                 # a page: still complete
+  (d7$participant == "P05" & d7$system == "ZEGGS" & d7$style == "Sad") |           # one cell: excluded
+  (d7$participant == "P09" & d7$page %in% c(3, 4)) |                               # a style: excluded
+  (d7$participant == "P12" & d7$system == "GT" & d7$page == 5) |                   # one rating: complete
+  (d7$participant == "P14" & d7$system == "MG")                                    # a system: excluded
+d7 <- d7[!drop, ]
+within7 <- c("system", "style")
+lev7 <- list(c("GT", "ZEGGS", "MG"), c("Happy", "Sad", "Old"))
+wcsv(d7, "incomplete_study", "ratings.csv")
+parametric(d7, "incomplete_study", within7, lev7[[1]], lev7[[2]])
+desc <- function(x) c(n = length(x), mean = mean(x), sd = sd(x), median = median(x))
+marg <- aggregate(rating ~ system, d7, desc)
+cellw <- aggregate(rating ~ system + style, d7, desc)
+wcsv(rbind(data.frame(system = marg$system, style = "", as.data.frame(marg$rating)),
+           data.frame(system = cellw$system, style = cellw$style, as.data.frame(cellw$rating))),
+     "incomplete_study", "descriptives.csv")
+cnt7 <- table(unique(d7[c("participant", "system", "style")])$participant)
+complete7 <- names(cnt7)[cnt7 == 9]
+wcsv(data.frame(participant = sort(names(cnt7)[cnt7 < 9])), "incomplete_study", "excluded.csv")
+cm7 <- cell_means(d7[d7$participant %in% complete7, ], within7, lev7)
+cm7$participant <- droplevels(cm7$participant)
+art_anova(cm7, "incomplete_study", within7)
+cat("incomplete study written\n")
