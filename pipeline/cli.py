@@ -27,6 +27,15 @@ def entry_point(func: F) -> F:
         except UserError as err:
             print(f"error: {err}", file=sys.stderr)
             raise SystemExit(2) from None
+        except (OSError, RuntimeError) as err:
+            # a full disk or an unwritable folder met outside pipeline.io's atomic helpers: still one line
+            from pipeline.io import write_error
+
+            user = write_error(err, getattr(err, "filename", None) or "output")
+            if user is None:
+                raise
+            print(f"error: {user}", file=sys.stderr)
+            raise SystemExit(2) from None
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             raise SystemExit(130) from None

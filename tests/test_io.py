@@ -46,3 +46,170 @@ def test_atomic_dir_replaces_only_on_success(tmp_path) -> None:
     os.umask(mask)
     assert stat.S_IMODE(target.stat().st_mode) == 0o777 & ~mask
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]
+
+
+# ------------------------------------------------------------------- full disks and read-only places
+
+import errno  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from pipeline.errors import UserError  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _enospc(*_args, **_kwargs):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES])
+def test_atomic_path_write_failure_is_a_user_error_and_keeps_the_old_file(tmp_path, code) -> None:
+    target = tmp_path / "out.txt"
+    target.write_text("previous")
+    with pytest.raises(UserError) as err:
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")       # what got written before the disk filled up
+            raise OSError(code, os.strerror(code))
+    assert str(err.value) == f"{target}: cannot write output ({os.strerror(code)})"
+    assert target.read_text() == "previous" and list(tmp_path.iterdir()) == [target]
+
+
+def test_atomic_dir_write_failure_is_a_user_error_and_keeps_the_old_folder(tmp_path) -> None:
+    target = tmp_path / "folder"
+    target.mkdir()
+    (target / "old.txt").write_text("old")
+    with pytest.raises(UserError, match="No space left on device"):
+        with atomic_dir(target) as tmp:
+            (tmp / "a.npy").write_bytes(b"partial")
+            _enospc()
+    assert [p.name for p in target.iterdir()] == ["old.txt"] and (target / "old.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]
+
+
+def test_torch_write_failure_is_a_user_error(tmp_path) -> None:
+    """torch.save reports a failed write as RuntimeError('... file write failed'), without an errno."""
+    target = tmp_path / "checkpoint.pt"
+    target.write_bytes(b"previous")
+    with pytest.raises(UserError, match="cannot write output"):
+        with atomic_path(target):
+            raise RuntimeError("[enforce fail at inline_container.cc:778] . PytorchStreamWriter failed writing "
+                               "file data/0: file write failed")
+    assert target.read_bytes() == b"previous"
+
+
+def test_other_errors_are_not_disguised_as_write_errors(tmp_path) -> None:
+    with pytest.raises(ValueError):
+        with atomic_path(tmp_path / "x.txt"):
+            raise ValueError("a bug")
+    with pytest.raises(FileNotFoundError):
+        with atomic_path(tmp_path / "y.txt"):
+            raise FileNotFoundError(errno.ENOENT, "input missing", "in.txt")
+
+
+@pytest.fixture
+def small_fs(tmp_path):
+    """A 256 KiB tmpfs at tmp_path/fs (root with mount rights only; skipped elsewhere), unmounted after."""
+    mnt = tmp_path / "fs"
+    mnt.mkdir()
+    run = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True)
+    if run.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {run.stderr.decode().strip()[:80]}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def _fill(folder: Path) -> None:
+    """Fill the file system of `folder` up to the last byte."""
+    fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (65536, 4096, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * size)
+            except OSError as err:
+                assert err.errno == errno.ENOSPC
+    finally:
+        os.close(fd)
+
+
+def _bvh_tool(src: Path, dst: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "pipeline.motion.bvh", str(src), str(dst)], env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def _sample_bvh(path: Path) -> None:
+    from pipeline.motion.bvh import synthetic_bvh, write_bvh
+
+    write_bvh(path, synthetic_bvh(8, 400, seed=3))
+
+
+def _errors(stderr: str) -> list[str]:
+    return [ln for ln in stderr.splitlines() if " INFO " not in ln]
+
+
+def test_cli_on_a_full_disk_says_so_in_one_line_and_keeps_the_old_output(tmp_path, small_fs) -> None:
+    src = tmp_path / "in.bvh"
+    _sample_bvh(src)
+    out = small_fs / "out.bvh"
+    out.write_text("previous output\n")
+    _fill(small_fs)
+    proc = _bvh_tool(src, out)
+    assert proc.returncode == 2, proc.stderr
+    assert _errors(proc.stderr) == [f"error: {out}: cannot write output (No space left on device)"]
+    assert out.read_text() == "previous output\n"
+    assert sorted(p.name for p in small_fs.iterdir()) == ["filler", "out.bvh"]
+
+
+def test_analysis_on_a_full_disk_keeps_every_previous_table(tmp_path, small_fs) -> None:
+    ratings = ROOT / "tests" / "analysis" / "r" / "one_factor" / "ratings.csv"
+    out = small_fs / "stats"
+    out.mkdir()
+    (out / "descriptives.csv").write_text("previous\n")
+    _fill(small_fs)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-m", "analysis", str(ratings), "--out", str(out)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = _errors(proc.stderr)
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "No space left on device" in lines[0], lines
+    assert [p.name for p in out.iterdir()] == ["descriptives.csv"]
+    assert (out / "descriptives.csv").read_text() == "previous\n"
+
+
+def test_cli_into_a_read_only_folder_says_so_in_one_line(tmp_path, small_fs) -> None:
+    src = tmp_path / "in.bvh"
+    _sample_bvh(src)
+    out = small_fs / "out.bvh"
+    out.write_text("previous output\n")
+    remount = subprocess.run(["mount", "-o", "remount,ro", str(small_fs)], capture_output=True)
+    assert remount.returncode == 0, remount.stderr
+    proc = _bvh_tool(src, out)
+    assert proc.returncode == 2, proc.stderr
+    assert _errors(proc.stderr) == [f"error: {out}: cannot write output (Read-only file system)"]
+    assert out.read_text() == "previous output\n"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a mode-0555 folder anyway")
+def test_cli_into_an_unwritable_folder_says_so_in_one_line(tmp_path) -> None:
+    src = tmp_path / "in.bvh"
+    _sample_bvh(src)
+    folder = tmp_path / "locked"
+    folder.mkdir()
+    out = folder / "out.bvh"
+    out.write_text("previous output\n")
+    folder.chmod(0o555)
+    try:
+        proc = _bvh_tool(src, out)
+    finally:
+        folder.chmod(0o755)
+    assert proc.returncode == 2
+    assert _errors(proc.stderr) == [f"error: {out}: cannot write output (Permission denied)"]
+    assert out.read_text() == "previous output\n"
+    assert np.array_equal(sorted(p.name for p in folder.iterdir()), ["out.bvh"])
