@@ -31,7 +31,7 @@ def entry_point(func: F) -> F:
             # a full disk or an unwritable folder met outside pipeline.io's atomic helpers: still one line
             from pipeline.io import write_error
 
-            user = write_error(err, getattr(err, "filename", None) or "output")
+            user = write_error(err, getattr(err, "filename", None))
             if user is None:
                 raise
             print(f"error: {user}", file=sys.stderr)

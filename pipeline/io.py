@@ -20,7 +20,7 @@ from pipeline.errors import UserError
 WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM})
 
 
-def write_error(err: BaseException, path: str | Path) -> UserError | None:
+def write_error(err: BaseException, path: str | Path | None) -> UserError | None:
     """The one-line UserError for an output that could not be written, or None if `err` is something else.
 
     torch.save reports a failed write as a RuntimeError from its C++ stream writer, without an errno.

@@ -178,7 +178,7 @@ def test_analysis_on_a_full_disk_keeps_every_previous_table(tmp_path, small_fs) 
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stderr
     lines = _errors(proc.stderr)
-    assert len(lines) == 1 and lines[0].startswith("error: ") and "No space left on device" in lines[0], lines
+    assert lines == [f"error: {out}: cannot write output (No space left on device)"]
     assert [p.name for p in out.iterdir()] == ["descriptives.csv"]
     assert (out / "descriptives.csv").read_text() == "previous\n"
 
