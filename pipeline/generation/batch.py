@@ -3,11 +3,13 @@
 frames, first_pose, generate); `weights` (for ';'-separated styles) and `samples` may be added.
 
 Paths are relative to `base_path`, itself relative to the CSV's folder (Windows `\\` separators are
-accepted). Every row is checked before anything is generated, and all outputs appear together at the end.
+accepted), and must stay inside it (checked on the path as written); `file_name` is a plain name inside
+`out_dir`. Every row is checked before anything is generated, and all outputs appear together at the end.
 """
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path, PureWindowsPath
@@ -47,6 +49,17 @@ def _resolve(base: Path, value: str) -> Path:
     """A path cell relative to the base folder; Windows separators are turned into POSIX ones."""
     p = Path(PureWindowsPath(value).as_posix()) if "\\" in value else Path(value)
     return p if p.is_absolute() else base / p
+
+
+def _inside(base: Path, value: str, what: str, where) -> Path:
+    """A file cell resolved inside `base` (the row's base_path folder): a path escaping it is refused, so that
+    a CSV from elsewhere cannot make the batch read (and copy beside its outputs) files outside its folder."""
+    path = _resolve(base, value)
+    rel = os.path.relpath(os.path.normpath(path), os.path.normpath(base))
+    if rel == os.pardir or rel.startswith(os.pardir + os.sep) or os.path.isabs(rel):
+        raise where(f"{what} {value!r} lies outside its folder {str(base)!r} (base_path); "
+                    "put the file there or change base_path")
+    return path
 
 
 def _is_path(value: str) -> bool:
@@ -94,12 +107,15 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
         except ValueError as err:
             raise where(f"bad number ({err})") from None
         styles = [s.strip() for s in cell("style").split(";") if s.strip()]
-        styles = [str(_resolve(base, s)) if _is_path(s) else s for s in styles]
+        styles = [str(_inside(base, s, "style", where)) if _is_path(s) else s for s in styles]
         first = cell("first_pose")
         if first and first not in ("mean", "example"):
-            first = str(_resolve(base, first))
+            first = str(_inside(base, first, "first_pose", where))
         name = cell("file_name")
-        jobs.append(Job(i, _resolve(base, cell("audio")), styles, name if name.endswith(".bvh") else f"{name}.bvh",
+        if "/" in name or "\\" in name or name in (".", "..") or name.startswith("."):
+            raise where(f"file_name {name!r} must be a plain file name (outputs go into out_dir)")
+        jobs.append(Job(i, _inside(base, cell("audio"), "audio", where), styles,
+                        name if name.endswith(".bvh") else f"{name}.bvh",
                         temperature, seed, cell("frames") or None, first or None, weights, samples))
     names = [j.out_name for j in jobs]
     dup = sorted({n for n in names if names.count(n) > 1})
