@@ -42,6 +42,9 @@ _FAST_FORMAT_LIMIT = 2.0**52
 # Plausible frame times (1 to 10,000 fps; one-pose files often say 1 s). Outside them a header is corrupt,
 # and resampling would divide by an infinite rate (5e-324 s) or make billions of frames (1e300 s).
 _MIN_FRAME_TIME, _MAX_FRAME_TIME = 1e-4, 1.0
+# No channel value or OFFSET is this large (1e9 cm is 10,000 km, 1e9 degrees 2.8 million turns); beyond it
+# a value is corrupt, and its sums and angle unwrapping overflow to inf in the features.
+_MAX_ABS_VALUE = 1e9
 _NEG_ZERO_RE = re.compile(r"(?<![0-9.])-(0(?:\.0*)?)(?=[ \n])")
 
 
@@ -114,6 +117,8 @@ class _Tokens:
             raise self.error(f"bad number '{tok}' in {what}", line) from None
         if not np.isfinite(value):
             raise self.error(f"non-finite value '{tok}' in {what}", line)
+        if abs(value) > _MAX_ABS_VALUE:
+            raise self.error(f"value '{tok}' in {what} is beyond +-{_MAX_ABS_VALUE:g}", line)
         return value
 
 
@@ -337,6 +342,9 @@ def _diagnose_motion(lines: list[str], first_line: int, n_channels: int, n_frame
                 return UserError(f"line {lineno}: bad number '{tok}' (frame {frame}, value {col})", path)
             if not np.isfinite(value):
                 return UserError(f"line {lineno}: non-finite value '{tok}' (frame {frame}, value {col})", path)
+            if abs(value) > _MAX_ABS_VALUE:
+                return UserError(f"line {lineno}: value '{tok}' (frame {frame}, value {col}) is beyond "
+                                 f"+-{_MAX_ABS_VALUE:g}", path)
         if len(toks) != n_channels:
             return UserError(
                 f"line {lineno}: frame {frame} has {len(toks)} values but the HIERARCHY declares {n_channels} channels",
@@ -432,7 +440,8 @@ def read_bvh(path: str | Path) -> BVH:
                     motion = np.loadtxt(io.BytesIO(body), dtype=np.float64, comments=None, ndmin=2)
             except ValueError:
                 motion = None
-        if motion is not None and (motion.shape != (n_frames, n_channels) or not np.isfinite(motion).all()):
+        if motion is not None and (motion.shape != (n_frames, n_channels) or not np.isfinite(motion).all()
+                                   or (motion.size and np.abs(motion).max() > _MAX_ABS_VALUE)):
             motion = None
     if motion is None:
         raise _diagnose_motion(_decode(body).splitlines(), lineno + 1, n_channels, n_frames, path)
