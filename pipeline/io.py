@@ -10,6 +10,7 @@ import contextlib
 import errno
 import os
 import shutil
+import socket
 import tempfile
 from pathlib import Path
 from typing import Iterator
@@ -32,6 +33,44 @@ def write_error(err: BaseException, path: str | Path | None) -> UserError | None
     return None
 
 
+def _tmp_prefix(path: Path) -> str:
+    """Temporary names say whose they are (host and pid), so that a later writer can sweep a killed one's."""
+    return f".{path.name}.tmp-{socket.gethostname()}-{os.getpid()}-"
+
+
+def _sweep_stale(path: Path) -> None:
+    """Remove temporaries of `path` left by processes of this host that no longer run (SIGKILL, power loss).
+
+    Another host's temporaries (a shared file system) and a live process's are left alone.
+    """
+    head = f".{path.name}.tmp-{socket.gethostname()}-"
+    try:
+        entries = [e for e in path.parent.iterdir() if e.name.startswith(head)]
+    except OSError:
+        return
+    for entry in entries:
+        pid = entry.name[len(head):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+    old = path.with_name(f".{path.name}.old")  # atomic_dir killed between its two renames
+    if old.exists() and path.exists():
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -44,7 +83,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+        _sweep_stale(path)
+        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=path.suffix, dir=path.parent)
     except OSError as err:
         raise (write_error(err, path) or err) from None
     os.close(fd)
@@ -69,7 +109,8 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        _sweep_stale(path)
+        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), dir=path.parent))
     except OSError as err:
         raise (write_error(err, path) or err) from None
     try:
@@ -84,6 +125,8 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, path)
+            # a writer killed between the two renames above left the previous folder here
+            shutil.rmtree(path.with_name(f".{path.name}.old"), ignore_errors=True)
     except BaseException as err:
         shutil.rmtree(tmp, ignore_errors=True)
         user = write_error(err, path)

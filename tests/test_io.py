@@ -213,3 +213,34 @@ def test_cli_into_an_unwritable_folder_says_so_in_one_line(tmp_path) -> None:
     assert _errors(proc.stderr) == [f"error: {out}: cannot write output (Permission denied)"]
     assert out.read_text() == "previous output\n"
     assert np.array_equal(sorted(p.name for p in folder.iterdir()), ["out.bvh"])
+
+
+def test_a_killed_writers_temporaries_are_swept_by_the_next_write(tmp_path) -> None:
+    """SIGKILL leaves `.name.tmp-HOST-PID-*` behind; the next write of the same target removes it."""
+    import signal
+    import textwrap
+
+    target = tmp_path / "out.bin"
+    folder = tmp_path / "folder"
+    code = textwrap.dedent(f"""
+        import os, signal
+        from pipeline.io import atomic_dir, atomic_path
+        with atomic_dir({str(folder)!r}) as d:
+            (d / "half").write_text("x")
+            with atomic_path({str(target)!r}) as tmp:
+                tmp.write_bytes(b"half")
+                os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == -signal.SIGKILL
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert len(left) == 2 and all(".tmp-" in n for n in left) and not target.exists()
+    # a live process's temporaries are never touched
+    live = tmp_path / f".out.bin.tmp-{__import__('socket').gethostname()}-{os.getppid()}-abc.bin"
+    live.write_bytes(b"someone else is writing")
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(b"whole")
+    with atomic_dir(folder) as d:
+        (d / "whole").write_text("y")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, "folder", "out.bin"])
+    assert target.read_bytes() == b"whole" and [p.name for p in folder.iterdir()] == ["whole"]
