@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.fuzz.targets import TARGETS, Finding, make_input, run_case
+from pipeline.fuzz.targets import TARGETS, Finding, make_input, run_case, warm
 
 ROOT = Path(__file__).resolve().parent.parent
 REGRESSIONS = ROOT / "tests" / "fuzz_regressions"
@@ -41,16 +41,12 @@ def _check(name: str, raw: bytes) -> None:
 @pytest.mark.parametrize("name", sorted(TARGETS))
 def test_seed_files_are_read(name):
     """The unmutated seeds are valid: a reader that refused everything would pass the fuzz test."""
-    target = TARGETS[name]
-    for raw in target.seeds():
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / f"input{target.suffix}"
-            path.write_bytes(raw)
-            target.read(path)
+    warm(TARGETS[name])
 
 
 @pytest.mark.parametrize("name", sorted(TARGETS))
 def test_reader_survives_mutations(name):
+    warm(TARGETS[name])  # first imports happen outside the time bound
     @settings(max_examples=EXAMPLES.get(name, 100))
     @given(st.data())
     def run(data):
@@ -66,6 +62,7 @@ def _regressions() -> list[Path]:
 @pytest.mark.parametrize("case", _regressions(), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_regression_case(case):
     """Every input the long fuzzer once crashed on now gets a valid result or a one-line UserError."""
+    warm(TARGETS[case.parent.name])
     _check(case.parent.name, case.read_bytes())
 
 

@@ -18,7 +18,7 @@ from typing import Sequence
 from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.fuzz.mutate import RandomChooser
-from pipeline.fuzz.targets import TARGETS, Finding, make_input, run_case
+from pipeline.fuzz.targets import TARGETS, Finding, make_input, run_case, warm
 
 ROOT = Path(__file__).resolve().parents[2]
 REGRESSIONS = ROOT / "tests" / "fuzz_regressions"
@@ -39,6 +39,8 @@ def fuzz(minutes: float, targets: Sequence[str], seed: int, out: Path, time_boun
     rng = random.Random(seed)
     chooser = RandomChooser(rng)
     stats = {t: {"cases": 0, "findings": 0, "seconds": 0.0} for t in targets}
+    for name in targets:
+        warm(TARGETS[name])
     end = time.monotonic() + 60.0 * minutes
     with tempfile.TemporaryDirectory(prefix="fuzz.") as tmp:
         while time.monotonic() < end:

@@ -70,6 +70,21 @@ def run_case(target: Target, path: Path, time_bound_s: float) -> None:
         signal.signal(signal.SIGALRM, old)
 
 
+def warm(target: Target) -> None:
+    """Read every seed once, untimed: first imports (librosa's numba kernels take many seconds on a loaded
+    machine) must not count against the time bound, nor be interrupted half-way by its alarm."""
+    import tempfile
+
+    if target.name.startswith("audio_"):
+        import librosa  # noqa: F401 -- the fallback reader's import, otherwise first met under the alarm
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for raw in target.seeds():
+            path = Path(tmp) / f"seed{target.suffix}"
+            path.write_bytes(raw)
+            target.read(path)
+
+
 def _require(ok: bool, what: str) -> None:
     if not ok:
         raise Finding(f"invalid result: {what}")
@@ -330,7 +345,8 @@ def read_overrides_case(path: Path) -> None:
 # ---------------------------------------------------------------------------------------------- table
 
 AUDIO_FORMATS = {"wav": ("WAV", ("PCM_16", "FLOAT", "PCM_24")), "flac": ("FLAC", ("PCM_16", "PCM_24")),
-                 "ogg": ("OGG", ("VORBIS",)), "aiff": ("AIFF", ("PCM_16", "FLOAT"))}
+                 "ogg": ("OGG", ("VORBIS",)), "aiff": ("AIFF", ("PCM_16", "FLOAT")),
+                 "mp3": ("MP3", ("MPEG_LAYER_III",))}
 
 TARGETS: dict[str, Target] = {
     "bvh": Target("bvh", ".bvh", _bvh_seeds, read_bvh_case, mut.TEXT),
