@@ -18,11 +18,13 @@ def compose(overrides: Sequence[str] = ()) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
 
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             return hydra_compose(config_name="config", overrides=list(overrides))
-    except HydraException as err:
+    # ValueError/TypeError: Hydra's own checks of an override's shape (`=1`: "must be a string or a list")
+    except (HydraException, OmegaConfBaseException, ValueError, TypeError) as err:
         raise UserError(f"bad override: {reason(err)}") from None
 
 

@@ -1,7 +1,7 @@
 """The readers of user input under fuzz, their valid seed files and what a valid result must satisfy.
 
 Each target reads a (mutated) file the way the pipeline does. The contract (docs/ARCHITECTURE.md,
-"Errors"): the reader returns a valid object or raises `UserError` naming the file; any other exception,
+"Errors and faults"): the reader returns a valid object or raises `UserError` naming the file; any other exception,
 an error that does not name the file, an invalid result or a read slower than the bound is a finding.
 The readers of the real-data ingest (split archive, info.csv) and of the authors' release are fuzzed
 beside their own code (tests/data, tests/model).
@@ -329,6 +329,11 @@ def _override_seeds() -> tuple[bytes, ...]:
             b"style=[a.bvh,b.bvh]\nweights=[0.5,0.5]\nfeatures.mirror=false\n")
 
 
+@functools.cache
+def _hydra_seeds() -> tuple[bytes, ...]:
+    return (b"model=zeggs\ntrain.iters=5\n", b"experiment=paper\nseed=3\n", b"data=zeggs\naudio.sample_rate=8000\n")
+
+
 def read_overrides_case(path: Path) -> None:
     """Stage CLI arguments (one per line): params.yaml overrides and generate's bare options."""
     from omegaconf import DictConfig
@@ -340,6 +345,16 @@ def read_overrides_case(path: Path) -> None:
     cfg = load_params(args)
     _require(isinstance(cfg, DictConfig), "not a config")
     apply_overrides(cfg, [a for a in args if a.split("=", 1)[0].split(".")[0] in cfg.generate])
+
+
+def read_hydra_case(path: Path) -> None:
+    """Hydra overrides (one per line) of the stand-alone tools (`python -m pipeline.generate`, `summary`)."""
+    from omegaconf import DictConfig
+
+    from pipeline.config import compose
+
+    args = path.read_bytes().decode("utf-8", errors="surrogateescape").splitlines()
+    _require(isinstance(compose(args), DictConfig), "not a config")
 
 
 # ---------------------------------------------------------------------------------------------- table
@@ -357,6 +372,8 @@ TARGETS: dict[str, Target] = {
     "checkpoint": Target("checkpoint", ".pt", _checkpoint_seeds, read_checkpoint_case,
                          mut.BINARY + (mutate_checkpoint_structure,) * 6, max_steps=2),
     "overrides": Target("overrides", ".args", _override_seeds, read_overrides_case, mut.TEXT, names_file=False),
+    "hydra_overrides": Target("hydra_overrides", ".args", _hydra_seeds, read_hydra_case, mut.TEXT,
+                              names_file=False),
 }
 
 
