@@ -45,6 +45,9 @@ _MIN_FRAME_TIME, _MAX_FRAME_TIME = 1e-4, 1.0
 # No channel value or OFFSET is this large (1e9 cm is 10,000 km, 1e9 degrees 2.8 million turns); beyond it
 # a value is corrupt, and its sums and angle unwrapping overflow to inf in the features.
 _MAX_ABS_VALUE = 1e9
+# Real skeletons nest a few dozen joints deep (spine, arm, finger chains); the recursive HIERARCHY parser
+# would hit Python's recursion limit near 1000.
+_MAX_DEPTH = 256
 _NEG_ZERO_RE = re.compile(r"(?<![0-9.])-(0(?:\.0*)?)(?=[ \n])")
 
 
@@ -186,7 +189,9 @@ def _parse_hierarchy(
             raise toks.error(f"End Site of '{names[parent]}' has no OFFSET", line)
         end_sites[parent] = np.array(offset, dtype=np.float64)
 
-    def parse_joint(parent: int, line: int) -> None:
+    def parse_joint(parent: int, line: int, depth: int = 0) -> None:
+        if depth > _MAX_DEPTH:
+            raise toks.error(f"joints nested deeper than {_MAX_DEPTH} (a corrupt HIERARCHY?)", line)
         name, nline = toks.next("a joint name")
         if name in ("{", "}"):
             raise toks.error("joint without a name", nline)
@@ -214,7 +219,7 @@ def _parse_hierarchy(
                 channels[j] = parse_channels(j, tline)
                 has_channels = True
             elif tok == "JOINT":
-                parse_joint(j, tline)
+                parse_joint(j, tline, depth + 1)
             elif tok == "End":
                 parse_end_site(j, tline)
             elif tok == "ROOT":
@@ -428,7 +433,9 @@ def read_bvh(path: str | Path) -> BVH:
     body = raw[pos:]
     motion = None
     if not body or body.isspace():
-        if n_frames == 0 or n_channels == 0:
+        # a channel-less file's frames are empty lines: it must hold them, else 'Frames: 10**12' of nothing
+        # would become a (10**12, J, 4) array downstream
+        if n_frames == 0 or (n_channels == 0 and n_frames <= body.count(b"\n") + 1):
             motion = np.zeros((n_frames, n_channels))
     elif n_frames > 0 and n_channels > 0:
         motion = parse_decimal_rows(body, n_channels)
