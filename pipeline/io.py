@@ -79,24 +79,29 @@ def _umask() -> int:
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path in the target's folder; rename it to `path` only if the block succeeds."""
+    """Yield a temporary path in the target's folder; rename it to `path` only if the block succeeds.
+
+    The temporary file has the target's own name, inside a private folder beside it: writers that record
+    their file name (torch.save names its zip records after it) then give the same bytes as a direct write,
+    so that an output is byte-identical from run to run.
+    """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         _sweep_stale(path)
-        fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=path.suffix, dir=path.parent)
+        tmp_dir = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), dir=path.parent))
     except OSError as err:
         raise (write_error(err, path) or err) from None
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = tmp_dir / path.name
     try:
         yield tmp_path
         if tmp_path.exists():
-            # mkstemp creates 0600 files; outputs get the usual permissions under the user's umask.
+            # outputs get the usual permissions under the user's umask, whatever the writer chose
             os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
+        tmp_dir.rmdir()
     except BaseException as err:
-        tmp_path.unlink(missing_ok=True)
+        shutil.rmtree(tmp_dir, ignore_errors=True)
         user = write_error(err, path)
         if user is not None:
             raise user from None

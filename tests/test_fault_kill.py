@@ -5,6 +5,7 @@ every output equals that of an uninterrupted run byte for byte (the md5 that dvc
 Also: a training run killed in the middle of writing its checkpoint resumes bit-identically."""
 from __future__ import annotations
 
+import json
 import os
 import random
 import shutil
@@ -78,10 +79,21 @@ def _stage_outputs(repo: Path) -> dict[str, list[str]]:
     return lock_paths
 
 
+# The one output that may differ between two uninterrupted runs: training's wall-clock speed (a metric).
+TIMED = {"models/all/metrics.json": "s_per_iter_this_run", "models/no_oration/metrics.json": "s_per_iter_this_run"}
+
+
 def _lock_outs(repo: Path) -> dict[str, dict[str, str]]:
-    """Per stage, the md5 of each output as dvc.lock records it."""
+    """Per stage, the md5 of each output as dvc.lock records it (a timed metrics file: its other values)."""
     lock = yaml.safe_load((repo / "dvc.lock").read_text())["stages"]
-    return {name: {o["path"]: o["md5"] for o in st.get("outs", [])} for name, st in lock.items()}
+    outs = {name: {o["path"]: o["md5"] for o in st.get("outs", [])} for name, st in lock.items()}
+    for name in outs:
+        for path, key in TIMED.items():
+            if path in outs[name]:
+                values = json.loads((repo / path).read_text())
+                assert values.pop(key) > 0
+                outs[name][path] = json.dumps(values, sort_keys=True)
+    return outs
 
 
 def _running(log: Path) -> list[str]:
@@ -136,6 +148,9 @@ def _check_killed_outputs(repo: Path, ref: Path, paths: list[str]) -> None:
         if p.name == "checkpoint.pt":  # persist: true, written every train.checkpoint_every iterations
             ckpt = torch.load(p, map_location="cpu", weights_only=True)
             assert {"model", "optimizer", "iteration"} <= set(ckpt), rel
+            continue
+        if rel in TIMED:
+            assert json.loads(p.read_text()).keys() == json.loads(r.read_text()).keys(), rel
             continue
         if p.is_dir():
             cmp = filecmp.dircmp(p, r)

@@ -244,3 +244,19 @@ def test_a_killed_writers_temporaries_are_swept_by_the_next_write(tmp_path) -> N
         (d / "whole").write_text("y")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, "folder", "out.bin"])
     assert target.read_bytes() == b"whole" and [p.name for p in folder.iterdir()] == ["whole"]
+
+
+def test_atomic_path_gives_the_bytes_of_a_direct_write(tmp_path) -> None:
+    """torch.save names its zip records after the file: a random temporary name made checkpoints differ."""
+    import torch
+
+    state = {"w": torch.arange(6.0).reshape(2, 3), "step": 3}
+    direct = tmp_path / "direct" / "checkpoint.pt"
+    direct.parent.mkdir()
+    torch.save(state, direct)
+    for k in range(2):
+        target = tmp_path / f"run{k}" / "checkpoint.pt"
+        with atomic_path(target) as tmp:
+            torch.save(state, tmp)
+        assert target.read_bytes() == direct.read_bytes()
+        assert [p.name for p in target.parent.iterdir()] == ["checkpoint.pt"]
