@@ -135,9 +135,12 @@ def build_run(df: pd.DataFrame, study: str, dataset: str, options: Options, path
         log.warning("%s: excluded %d participant(s) with an empty cell (listwise): %s", where, len(excluded),
                     ", ".join(p for p, _ in excluded))
     kept = [people[p] for p in np.flatnonzero(complete)]
-    if len(kept) < 2:
-        raise UserError(f"{where} has {len(kept)} participant(s) with every cell rated; at least 2 are needed",
-                        path)
+    # two participants leave one residual df: with a factor of three or more levels the contrasts' covariance
+    # is singular and Mauchly's test and the Greenhouse-Geisser epsilon do not exist (pingouin divides by 0)
+    need = 3 if max(len(systems), len(styles)) > 2 else 2
+    if len(kept) < need:
+        raise UserError(f"{where} has {len(kept)} participant(s) with every cell rated; at least {need} are needed"
+                        + (" with a factor of more than two levels" if need == 3 else ""), path)
     cells = sums[complete] / counts[complete]
     # descriptives are over single ratings: a participant who missed a cell still counts everywhere else
     ratings = df[["participant", "page", "system", "style", "rating"]]
