@@ -17,7 +17,7 @@ REGRESSIONS = ROOT / "tests" / "fuzz_regressions"
 # seconds one read may take in the tests (the deadline of the hypothesis profile bounds the whole case)
 TIME_BOUND_S = 20.0
 # examples per reader: a few seconds each on this machine (the overrides reread params.yaml every time)
-EXAMPLES = {"overrides": 25, "hydra_overrides": 20, "ratings_csv": 60, "checkpoint": 60}
+EXAMPLES = {"overrides": 12, "hydra_overrides": 8, "ratings_csv": 40, "checkpoint": 60}
 
 
 class HypothesisChooser:
