@@ -357,6 +357,23 @@ def read_hydra_case(path: Path) -> None:
     _require(isinstance(compose(args), DictConfig), "not a config")
 
 
+@functools.cache
+def _batch_seeds() -> tuple[bytes, ...]:
+    head = b"base_path,audio,style,file_name,temperature,seed,use_gpu,frames,first_pose,generate\n"
+    return (head + b"data,talk.wav,happy.bvh,Happy,1,1234,TRUE,,happy.bvh,TRUE\n"
+            b"data,talk.wav,sad.bvh;happy.bvh,Mix,0.5,7,FALSE,10 170,mean,TRUE\n",
+            head + b"..\\data\\clean,005_Neutral_4_x_1_0.wav,005_Neutral_4_x_1_0.bvh,Neutral,1,1234,TRUE,,"
+            b"005_Neutral_4_x_1_0.bvh,TRUE\n")
+
+
+def read_batch_case(path: Path) -> None:
+    """`python -m pipeline.generate batch=jobs.csv`: every row parsed, its paths inside their folders."""
+    from pipeline.generation.batch import parse_jobs
+
+    for job in parse_jobs(path):
+        _require(bool(job.out_name) and "/" not in job.out_name and job.out_name.endswith(".bvh"), "output name")
+
+
 # ---------------------------------------------------------------------------------------------- table
 
 AUDIO_FORMATS = {"wav": ("WAV", ("PCM_16", "FLOAT", "PCM_24")), "flac": ("FLAC", ("PCM_16", "PCM_24")),
@@ -369,6 +386,7 @@ TARGETS: dict[str, Target] = {
     **{f"audio_{ext}": Target(f"audio_{ext}", f".{ext}", _audio_seeds(fmt, subtypes), read_audio_case, mut.BINARY)
        for ext, (fmt, subtypes) in AUDIO_FORMATS.items()},
     "ratings_csv": Target("ratings_csv", ".csv", _ratings_seeds, read_ratings_case, mut.TEXT),
+    "batch_csv": Target("batch_csv", ".csv", _batch_seeds, read_batch_case, mut.TEXT),
     "checkpoint": Target("checkpoint", ".pt", _checkpoint_seeds, read_checkpoint_case,
                          mut.BINARY + (mutate_checkpoint_structure,) * 6, max_steps=2),
     "overrides": Target("overrides", ".args", _override_seeds, read_overrides_case, mut.TEXT, names_file=False),

@@ -9,6 +9,7 @@ accepted), and must stay inside it (checked on the path as written); `file_name`
 from __future__ import annotations
 
 import logging
+import math
 import os
 import sys
 from dataclasses import dataclass
@@ -104,8 +105,14 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
             seed = int(float(cell("seed"))) if cell("seed") else None
             samples = int(cell("samples")) if cell("samples") else None
             weights = [float(w) for w in cell("weights").replace(";", " ").split()] if cell("weights") else None
-        except ValueError as err:
+        except (ValueError, OverflowError) as err:  # OverflowError: seed "inf"
             raise where(f"bad number ({err})") from None
+        if temperature is not None and not (math.isfinite(temperature) and temperature >= 0):
+            raise where(f"temperature must be a finite number >= 0, got {cell('temperature')!r}")
+        if seed is not None and not 0 <= seed < 2**32:  # numpy's and torch's seed range
+            raise where(f"seed must be an integer in 0..{2**32 - 1}, got {cell('seed')!r}")
+        if weights is not None and not all(math.isfinite(w) for w in weights):
+            raise where(f"weights must be finite numbers, got {cell('weights')!r}")
         styles = [s.strip() for s in cell("style").split(";") if s.strip()]
         styles = [str(_inside(base, s, "style", where)) if _is_path(s) else s for s in styles]
         first = cell("first_pose")
