@@ -9,13 +9,15 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from analysis.errors import UserError
+from analysis.errors import UserError, reason
 from analysis.options import Options
 
 log = logging.getLogger(__name__)
 
 COLUMNS = ("study", "dataset", "participant", "page", "system", "style", "rating")
 CELL_KEY = ("participant", "page", "system", "style")
+# Beyond this a "rating" is a typo or a corrupt cell: its sums of squares (1e308 squared) overflow to inf.
+MAX_ABS_RATING = 1e9
 
 
 @dataclass
@@ -24,11 +26,11 @@ class Run:
 
     study: str
     dataset: str
-    ratings: pd.DataFrame            # rows kept for analysis: participant, page, system, style, rating
+    ratings: pd.DataFrame            # every rating of the run (descriptives): participant, page, system, style, rating
     systems: list[str]               # level order
     styles: list[str]                # level order; [""] for a one-factor study
-    participants: list[str]          # complete participants, order of first appearance
-    cells: np.ndarray                # (participants, systems, styles) mean over pages
+    participants: list[str]          # complete participants (the repeated-measures tests), order of appearance
+    cells: np.ndarray                # (participants, systems, styles) mean over pages, complete cases only
     excluded: list[tuple[str, str]] = field(default_factory=list)  # (participant, missing cells)
 
     @property
@@ -60,7 +62,7 @@ def read_ratings(path: str | Path) -> pd.DataFrame:
     except pd.errors.EmptyDataError:
         raise UserError("the file is empty", path) from None
     except (pd.errors.ParserError, UnicodeDecodeError, OSError) as err:
-        raise UserError(f"not a readable CSV ({str(err).splitlines()[0]})", path) from None
+        raise UserError(f"not a readable CSV ({reason(err)})", path) from None
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in COLUMNS if c not in df.columns]
     if missing:
@@ -74,6 +76,11 @@ def read_ratings(path: str | Path) -> pd.DataFrame:
     if bad.any():
         i = int(np.flatnonzero(bad.to_numpy())[0])
         raise UserError(f"line {df['line'].iat[i]}: rating {df['rating'].iat[i]!r} is not a finite number", path)
+    huge = np.abs(rating.to_numpy(dtype=float)) > MAX_ABS_RATING
+    if huge.any():
+        i = int(np.flatnonzero(huge)[0])
+        raise UserError(f"line {df['line'].iat[i]}: rating {df['rating'].iat[i]!r} is beyond +-{MAX_ABS_RATING:g} "
+                        "(no rating scale reaches it)", path)
     df["rating"] = rating.astype(float)
     for col in ("study", "dataset", "participant", "page", "system"):
         empty = df[col] == ""
@@ -97,7 +104,8 @@ def _validate_run(df: pd.DataFrame, study: str, dataset: str, path: Path) -> Non
 
 
 def build_run(df: pd.DataFrame, study: str, dataset: str, options: Options, path: Path) -> Run:
-    """Validate one run, average pages per participant x cell and handle participants missing a cell."""
+    """Validate one run, average pages per participant x cell and handle participants missing a cell
+    (kept in `ratings`, left out of `cells`: the repeated-measures tests need complete cases)."""
     _validate_run(df, study, dataset, path)
     systems = level_order(df["system"].tolist(), options.system_order)
     styles = level_order(df["style"].tolist(), options.style_order)
@@ -127,11 +135,15 @@ def build_run(df: pd.DataFrame, study: str, dataset: str, options: Options, path
         log.warning("%s: excluded %d participant(s) with an empty cell (listwise): %s", where, len(excluded),
                     ", ".join(p for p, _ in excluded))
     kept = [people[p] for p in np.flatnonzero(complete)]
-    if len(kept) < 2:
-        raise UserError(f"{where} has {len(kept)} participant(s) with every cell rated; at least 2 are needed",
-                        path)
+    # two participants leave one residual df: with a factor of three or more levels the contrasts' covariance
+    # is singular and Mauchly's test and the Greenhouse-Geisser epsilon do not exist (pingouin divides by 0)
+    need = 3 if max(len(systems), len(styles)) > 2 else 2
+    if len(kept) < need:
+        raise UserError(f"{where} has {len(kept)} participant(s) with every cell rated; at least {need} are needed"
+                        + (" with a factor of more than two levels" if need == 3 else ""), path)
     cells = sums[complete] / counts[complete]
-    ratings = df[df["participant"].isin(set(kept))][["participant", "page", "system", "style", "rating"]]
+    # descriptives are over single ratings: a participant who missed a cell still counts everywhere else
+    ratings = df[["participant", "page", "system", "style", "rating"]]
     return Run(study, dataset, ratings.reset_index(drop=True), systems, styles, kept, cells, excluded)
 
 

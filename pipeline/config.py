@@ -6,7 +6,7 @@ from typing import Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, reason
 
 ROOT = Path(__file__).resolve().parent.parent
 # A checkout has conf/ at its top; an installed wheel carries the same files as pipeline/conf (pyproject.toml).
@@ -19,12 +19,14 @@ def compose(overrides: Sequence[str] = ()) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
 
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             return hydra_compose(config_name="config", overrides=list(overrides))
-    except HydraException as err:
-        raise UserError(f"bad override: {err}".splitlines()[0]) from None
+    # ValueError/TypeError: Hydra's own checks of an override's shape (`=1`: "must be a string or a list")
+    except (HydraException, OmegaConfBaseException, ValueError, TypeError) as err:
+        raise UserError(f"bad override: {reason(err)}") from None
 
 
 def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = None) -> DictConfig:
@@ -37,7 +39,10 @@ def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = 
     if bad:
         raise UserError(f"overrides must look like key=value, got {bad[0]!r}")
     if overrides:
-        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+        try:
+            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(overrides)))
+        except Exception as err:  # omegaconf and yaml grammar errors of a value (`style=[a`)
+            raise UserError(f"bad override: {reason(err)}") from None
     # Every stage loads its params here: from now on its writes refuse the user's data folders.
     from pipeline.io import protect, raw_data_folders
 

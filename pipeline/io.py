@@ -1,13 +1,20 @@
 """Atomic file output: write to a temporary name beside the target, then rename.
 
 Every output goes through `atomic_path` / `atomic_dir`, so this is also where the user's raw data is
-guarded: `protect` names the folders that no stage may write inside (docs/ARCHITECTURE.md, "Data on disk"), and a write there is refused with a UserError before anything is created.
+guarded: `protect` names the folders that no stage may write inside (docs/ARCHITECTURE.md, "Data on disk"),
+and a write there is refused with a UserError before anything is created.
+
+A full disk, a quota, a file-size limit or a folder that cannot be written is the user's environment, not a
+bug: it becomes a one-line UserError naming the output, and the previous output stays as it was (the
+temporary is removed; the target is only ever replaced by a complete file).
 """
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import shutil
+import socket
 import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping
@@ -52,6 +59,59 @@ def check_writable(path: str | Path) -> None:
             raise UserError(f"refusing to write inside the raw-data folder {folder} (the user's data is "
                             "read-only to the pipeline: write outputs elsewhere)", path)
 
+# errno values that mean "this place cannot take the output" (as opposed to a bug in the writer)
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM})
+
+
+def write_error(err: BaseException, path: str | Path | None) -> UserError | None:
+    """The one-line UserError for an output that could not be written, or None if `err` is something else.
+
+    torch.save reports a failed write as a RuntimeError from its C++ stream writer, without an errno.
+    """
+    if isinstance(err, OSError) and err.errno in WRITE_ERRNOS:
+        return UserError(f"cannot write output ({err.strerror or os.strerror(err.errno)})", path)
+    if isinstance(err, RuntimeError) and "write failed" in str(err).lower():
+        return UserError("cannot write output (the write failed: disk full or quota exceeded?)", path)
+    return None
+
+
+def _tmp_prefix(path: Path) -> str:
+    """Temporary names say whose they are (host and pid), so that a later writer can sweep a killed one's."""
+    return f".{path.name}.tmp-{socket.gethostname()}-{os.getpid()}-"
+
+
+def _sweep_stale(path: Path) -> None:
+    """Remove temporaries of `path` left by processes of this host that no longer run (SIGKILL, power loss).
+
+    Another host's temporaries (a shared file system) and a live process's are left alone.
+    """
+    head = f".{path.name}.tmp-{socket.gethostname()}-"
+    try:
+        entries = [e for e in path.parent.iterdir() if e.name.startswith(head)]
+    except OSError:
+        return
+    for entry in entries:
+        pid = entry.name[len(head):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+    old = path.with_name(f".{path.name}.old")  # atomic_dir killed between its two renames
+    if old.exists() and path.exists():
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -61,21 +121,33 @@ def _umask() -> int:
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path in the target's folder; rename it to `path` only if the block succeeds."""
+    """Yield a temporary path in the target's folder; rename it to `path` only if the block succeeds.
+
+    The temporary file has the target's own name, inside a private folder beside it: writers that record
+    their file name (torch.save names its zip records after it) then give the same bytes as a direct write,
+    so that an output is byte-identical from run to run.
+    """
     path = Path(path)
     check_writable(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _sweep_stale(path)
+        tmp_dir = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), dir=path.parent))
+    except OSError as err:
+        raise (write_error(err, path) or err) from None
+    tmp_path = tmp_dir / path.name
     try:
         yield tmp_path
         if tmp_path.exists():
-            # mkstemp creates 0600 files; outputs get the usual permissions under the user's umask.
+            # outputs get the usual permissions under the user's umask, whatever the writer chose
             os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
+        tmp_dir.rmdir()
+    except BaseException as err:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+        user = write_error(err, path)
+        if user is not None:
+            raise user from None
         raise
 
 
@@ -84,8 +156,12 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     """Yield a fresh temporary folder beside `path`; it replaces `path` only if the block succeeds."""
     path = Path(path)
     check_writable(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _sweep_stale(path)
+        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), dir=path.parent))
+    except OSError as err:
+        raise (write_error(err, path) or err) from None
     try:
         yield tmp
         # mkdtemp creates 0700 folders; outputs get the usual permissions under the user's umask.
@@ -98,6 +174,12 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, path)
-    except BaseException:
+            # a writer killed between the two renames above left the previous folder here
+            shutil.rmtree(path.with_name(f".{path.name}.old"), ignore_errors=True)
+    except BaseException as err:
         shutil.rmtree(tmp, ignore_errors=True)
+        user = write_error(err, path)
+        if user is not None:
+            raise user from None
         raise
+

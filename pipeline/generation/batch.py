@@ -3,11 +3,14 @@
 frames, first_pose, generate); `weights` (for ';'-separated styles) and `samples` may be added.
 
 Paths are relative to `base_path`, itself relative to the CSV's folder (Windows `\\` separators are
-accepted). Every row is checked before anything is generated, and all outputs appear together at the end.
+accepted), and must stay inside it (checked on the path as written); `file_name` is a plain name inside
+`out_dir`. Every row is checked before anything is generated, and all outputs appear together at the end.
 """
 from __future__ import annotations
 
 import logging
+import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path, PureWindowsPath
@@ -16,7 +19,7 @@ import pandas as pd
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, reason
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +52,17 @@ def _resolve(base: Path, value: str) -> Path:
     return p if p.is_absolute() else base / p
 
 
+def _inside(base: Path, value: str, what: str, where) -> Path:
+    """A file cell resolved inside `base` (the row's base_path folder): a path escaping it is refused, so that
+    a CSV from elsewhere cannot make the batch read (and copy beside its outputs) files outside its folder."""
+    path = _resolve(base, value)
+    rel = os.path.relpath(os.path.normpath(path), os.path.normpath(base))
+    if rel == os.pardir or rel.startswith(os.pardir + os.sep) or os.path.isabs(rel):
+        raise where(f"{what} {value!r} lies outside its folder {str(base)!r} (base_path); "
+                    "put the file there or change base_path")
+    return path
+
+
 def _is_path(value: str) -> bool:
     return value.lower().endswith((".bvh", ".npy")) or "/" in value or "\\" in value
 
@@ -61,7 +75,7 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
     try:
         table = pd.read_csv(csv_path, dtype=str, keep_default_na=False, skipinitialspace=True)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise UserError(f"cannot read batch CSV ({str(err).splitlines()[0]})", csv_path) from None
+        raise UserError(f"cannot read batch CSV ({reason(err)})", csv_path) from None
     table.columns = [c.strip() for c in table.columns]
     missing = [c for c in REQUIRED if c not in table.columns]
     if missing:
@@ -91,15 +105,24 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
             seed = int(float(cell("seed"))) if cell("seed") else None
             samples = int(cell("samples")) if cell("samples") else None
             weights = [float(w) for w in cell("weights").replace(";", " ").split()] if cell("weights") else None
-        except ValueError as err:
+        except (ValueError, OverflowError) as err:  # OverflowError: seed "inf"
             raise where(f"bad number ({err})") from None
+        if temperature is not None and not (math.isfinite(temperature) and temperature >= 0):
+            raise where(f"temperature must be a finite number >= 0, got {cell('temperature')!r}")
+        if seed is not None and not 0 <= seed < 2**32:  # numpy's and torch's seed range
+            raise where(f"seed must be an integer in 0..{2**32 - 1}, got {cell('seed')!r}")
+        if weights is not None and not all(math.isfinite(w) for w in weights):
+            raise where(f"weights must be finite numbers, got {cell('weights')!r}")
         styles = [s.strip() for s in cell("style").split(";") if s.strip()]
-        styles = [str(_resolve(base, s)) if _is_path(s) else s for s in styles]
+        styles = [str(_inside(base, s, "style", where)) if _is_path(s) else s for s in styles]
         first = cell("first_pose")
         if first and first not in ("mean", "example"):
-            first = str(_resolve(base, first))
+            first = str(_inside(base, first, "first_pose", where))
         name = cell("file_name")
-        jobs.append(Job(i, _resolve(base, cell("audio")), styles, name if name.endswith(".bvh") else f"{name}.bvh",
+        if "/" in name or "\\" in name or name in (".", "..") or name.startswith("."):
+            raise where(f"file_name {name!r} must be a plain file name (outputs go into out_dir)")
+        jobs.append(Job(i, _inside(base, cell("audio"), "audio", where), styles,
+                        name if name.endswith(".bvh") else f"{name}.bvh",
                         temperature, seed, cell("frames") or None, first or None, weights, samples))
     names = [j.out_name for j in jobs]
     dup = sorted({n for n in names if names.count(n) > 1})

@@ -39,6 +39,15 @@ _FRAME_TIME_RE = re.compile(r"^\s*Frame\s+Time\s*:\s*(\S+)\s*$")
 _RATE_SNAP_REL = 1e-4
 # Above this magnitude (after scaling by 10**precision) the integer digit formatter could lose exactness.
 _FAST_FORMAT_LIMIT = 2.0**52
+# Plausible frame times (1 to 10,000 fps; one-pose files often say 1 s). Outside them a header is corrupt,
+# and resampling would divide by an infinite rate (5e-324 s) or make billions of frames (1e300 s).
+_MIN_FRAME_TIME, _MAX_FRAME_TIME = 1e-4, 1.0
+# No channel value or OFFSET is this large (1e9 cm is 10,000 km, 1e9 degrees 2.8 million turns); beyond it
+# a value is corrupt, and its sums and angle unwrapping overflow to inf in the features.
+_MAX_ABS_VALUE = 1e9
+# Real skeletons nest a few dozen joints deep (spine, arm, finger chains); the recursive HIERARCHY parser
+# would hit Python's recursion limit near 1000.
+_MAX_DEPTH = 256
 _NEG_ZERO_RE = re.compile(r"(?<![0-9.])-(0(?:\.0*)?)(?=[ \n])")
 
 
@@ -111,6 +120,8 @@ class _Tokens:
             raise self.error(f"bad number '{tok}' in {what}", line) from None
         if not np.isfinite(value):
             raise self.error(f"non-finite value '{tok}' in {what}", line)
+        if abs(value) > _MAX_ABS_VALUE:
+            raise self.error(f"value '{tok}' in {what} is beyond +-{_MAX_ABS_VALUE:g}", line)
         return value
 
 
@@ -178,7 +189,9 @@ def _parse_hierarchy(
             raise toks.error(f"End Site of '{names[parent]}' has no OFFSET", line)
         end_sites[parent] = np.array(offset, dtype=np.float64)
 
-    def parse_joint(parent: int, line: int) -> None:
+    def parse_joint(parent: int, line: int, depth: int = 0) -> None:
+        if depth > _MAX_DEPTH:
+            raise toks.error(f"joints nested deeper than {_MAX_DEPTH} (a corrupt HIERARCHY?)", line)
         name, nline = toks.next("a joint name")
         if name in ("{", "}"):
             raise toks.error("joint without a name", nline)
@@ -206,7 +219,7 @@ def _parse_hierarchy(
                 channels[j] = parse_channels(j, tline)
                 has_channels = True
             elif tok == "JOINT":
-                parse_joint(j, tline)
+                parse_joint(j, tline, depth + 1)
             elif tok == "End":
                 parse_end_site(j, tline)
             elif tok == "ROOT":
@@ -334,6 +347,9 @@ def _diagnose_motion(lines: list[str], first_line: int, n_channels: int, n_frame
                 return UserError(f"line {lineno}: bad number '{tok}' (frame {frame}, value {col})", path)
             if not np.isfinite(value):
                 return UserError(f"line {lineno}: non-finite value '{tok}' (frame {frame}, value {col})", path)
+            if abs(value) > _MAX_ABS_VALUE:
+                return UserError(f"line {lineno}: value '{tok}' (frame {frame}, value {col}) is beyond "
+                                 f"+-{_MAX_ABS_VALUE:g}", path)
         if len(toks) != n_channels:
             return UserError(
                 f"line {lineno}: frame {frame} has {len(toks)} values but the HIERARCHY declares {n_channels} channels",
@@ -409,12 +425,17 @@ def read_bvh(path: str | Path) -> BVH:
         raise UserError(f"line {lineno}: bad frame time '{values['Frame Time']}'", path) from None
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise UserError(f"line {lineno}: frame time must be positive, found '{values['Frame Time']}'", path)
+    if not _MIN_FRAME_TIME <= frame_time <= _MAX_FRAME_TIME:
+        raise UserError(f"line {lineno}: frame time {values['Frame Time']} s is outside {_MIN_FRAME_TIME:g}.."
+                        f"{_MAX_FRAME_TIME:g} s ({1 / _MAX_FRAME_TIME:g} to {1 / _MIN_FRAME_TIME:g} fps)", path)
 
     n_channels = sum(len(c) for c in channels)
     body = raw[pos:]
     motion = None
     if not body or body.isspace():
-        if n_frames == 0 or n_channels == 0:
+        # a channel-less file's frames are empty lines: it must hold them, else 'Frames: 10**12' of nothing
+        # would become a (10**12, J, 4) array downstream
+        if n_frames == 0 or (n_channels == 0 and n_frames <= body.count(b"\n") + 1):
             motion = np.zeros((n_frames, n_channels))
     elif n_frames > 0 and n_channels > 0:
         motion = parse_decimal_rows(body, n_channels)
@@ -426,7 +447,8 @@ def read_bvh(path: str | Path) -> BVH:
                     motion = np.loadtxt(io.BytesIO(body), dtype=np.float64, comments=None, ndmin=2)
             except ValueError:
                 motion = None
-        if motion is not None and (motion.shape != (n_frames, n_channels) or not np.isfinite(motion).all()):
+        if motion is not None and (motion.shape != (n_frames, n_channels) or not np.isfinite(motion).all()
+                                   or (motion.size and np.abs(motion).max() > _MAX_ABS_VALUE)):
             motion = None
     if motion is None:
         raise _diagnose_motion(_decode(body).splitlines(), lineno + 1, n_channels, n_frames, path)
