@@ -153,6 +153,7 @@ stages:
       - models/no_oration/plots/loss.csv
       - outputs/heldout
       - outputs/unseen
+      - pipeline/assets/ljspeech
     params: [evaluate, generate, features, audio, data.fps, data.unseen_style, data.raw_dir, paths]
     metrics:
       - reports/metrics.json:

@@ -643,6 +643,16 @@ evaluate:
     heldout: 2
     unseen: 1
     seconds: 8.0
+  real_speech:
+    clips_dir: pipeline/assets/ljspeech
+    styles:
+    - Neutral
+    - Happy
+    - Angry
+    split: heldout
+    seed: 0
+    seeds: 2
+    min_shift_s: 0.5
 stats:
   analysis:
     normality_alpha: 0.05

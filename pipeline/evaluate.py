@@ -11,7 +11,12 @@ the paper's figures and rendered previews.
   for `heldout` the style-following correlations style_corr_<statistic> and style_corr_params (generator
   parameters), with `_gt`: example against another real take of its style;
   for `unseen` oration_recognized, oration_hand_height, oration_gt_hand_height,
-  highest_training_style_hand_height and oration_hand_height_distance_to_gt.
+  highest_training_style_hand_height and oration_hand_height_distance_to_gt;
+  for `heldout` also beat_align_shifted, margin_shifted and wins_shifted: the baseline of the clip's own onsets
+  shifted in time (pipeline/evaluation/real_speech.py).
+- `real_speech`: beat_align, beat_align_shifted, margin, wins (and n_clips) of motion generated for recorded
+  human speech (evaluate.real_speech.clips_dir), and `voice.fd_to_human`: the Fréchet distance between the
+  corpus's speech features and the human clips'.
 - `figures/*.png`, `plots/*.csv` (data for `dvc plots`), `previews/*.mp4|gif`.
 
 Units: cm, cm/s, cm/s^2, cm/s^3; beat alignment in [0, 1]; Fréchet distances in the squared units of their
@@ -34,6 +39,7 @@ from pipeline.cli import entry_point
 from pipeline.config import load_params
 from pipeline.errors import UserError
 from pipeline.evaluation import figures as F
+from pipeline.evaluation import real_speech as RS
 from pipeline.evaluation import scores as S
 from pipeline.evaluation import style_following as SF
 from pipeline.evaluation.data import (Motion, MotionCache, check_first_pose, generated_motion, gt_motion,
@@ -252,6 +258,8 @@ def evaluate_set(ctx: Context, name: str) -> tuple[dict[str, Any], dict[str, Any
     metrics = S.set_metrics(gen, ref, ctx.onsets, ctx.mean, ctx.std, ctx.ecfg, _group_key, ctx.gt_clips(), others)
     extra: dict[str, Any] = {"rows": rows, "gen": gen, "ref": ref, "plot_rows": [], "oration_rows": []}
     if name == ctx.ecfg["heldout_set"]:
+        shifted, extra["beat_rows"] = heldout_shifted(ctx, gen)
+        metrics.update(shifted)
         m, plot_rows = style_following(ctx, rows, gen)
         metrics.update(m)
         extra["plot_rows"] = plot_rows
@@ -261,6 +269,40 @@ def evaluate_set(ctx: Context, name: str) -> tuple[dict[str, Any], dict[str, Any
         metrics.update(m)
         extra["oration_rows"] = orows
     return metrics, extra
+
+
+def heldout_shifted(ctx: Context, gen: Sequence[Motion]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The shifted-onset baseline of the held-out outputs (per audio take), read beside the real-speech one."""
+    bcfg, min_shift = ctx.ecfg["beat"], float(ctx.ecfg["real_speech"]["min_shift_s"])
+    rows = []
+    for g in gen:
+        matched, shifted = RS.clip_pair(g.positions, g.names, g.parents, g.dt, ctx.onsets(g.wav), bcfg, min_shift)
+        rows.append({"clip": g.take or g.name, "matched": matched, "shifted": shifted})
+    s, per_clip = RS.summary(rows)
+    return ({"beat_align_shifted": s["beat_align_shifted"], "margin_shifted": s["margin"],
+             "wins_shifted": s["wins"]}, per_clip)
+
+
+def real_speech(ctx: Context) -> tuple[dict[str, Any], dict[str, Any], list[dict[str, Any]]]:
+    """Generate for the shipped human recordings and score them; also the voice's distance to them."""
+    from omegaconf import OmegaConf
+
+    from pipeline.generate import Generator
+
+    rcfg = ctx.ecfg["real_speech"]
+    folder = Path(str(rcfg["clips_dir"]))
+    clips = RS.list_clips(folder)
+    examples = RS.style_examples(ctx.gt, list(rcfg["styles"]), str(rcfg["split"]), ctx.processed / "manifest.csv")
+    variant = str(ctx.cfg["generate"]["stage"]["sets"][ctx.ecfg["heldout_set"]]["model"])
+    gen = Generator(ctx.models / variant / "checkpoint.pt", cfg=OmegaConf.create(dict(ctx.cfg)))
+    rows, feats = RS.generate_scores(gen, clips, examples, ctx.onsets, rcfg, ctx.ecfg["beat"],
+                                     int(ctx.cfg["generate"]["stage"]["style_max_frames"]))
+    metrics, per_clip = RS.summary(rows)
+    voice = {"fd_to_human": RS.fd_to_human(RS.corpus_speech_features(ctx.processed / "features"), feats)}
+    log.info("real speech (%d clips x %d styles x %d seeds): matched %.3f, shifted %.3f, margin %+.3f, wins %.0f %%;"
+             " voice FD to human %.1f", len(clips), len(examples), int(rcfg["seeds"]), metrics["beat_align"],
+             metrics["beat_align_shifted"], metrics["margin"], 100 * metrics["wins"], voice["fd_to_human"])
+    return metrics, voice, per_clip
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -349,6 +391,9 @@ def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
         read_output_manifest(ctx.outputs / name, ctx.gt)
     for name in ctx.ecfg["sets"]:
         results[name], extras[name] = evaluate_set(ctx, name)
+    beat_rows = {"synthetic held-out": extras.get(ctx.ecfg["heldout_set"], {}).get("beat_rows", [])}
+    if ctx.ecfg["real_speech"]["clips_dir"] is not None:
+        results["real_speech"], results["voice"], beat_rows["recorded human speech"] = real_speech(ctx)
     bad = _undefined(results)
     if bad:
         log.warning("undefined metrics (written as null): %s", ", ".join(bad))
@@ -357,6 +402,10 @@ def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
         for name in ctx.ecfg["sets"]:
             set_figures(name, extras[name], fig_dir, plot_dir, dpi)
         training_figures(ctx, fig_dir, dpi)
+        if any(beat_rows.values()):
+            F.matched_vs_shifted(beat_rows, fig_dir / "beat_align_matched_vs_shifted.png", dpi)
+            F.write_csv(plot_dir / "beat_align_matched_vs_shifted.csv",
+                        [{"set": k, **r} for k, rows in beat_rows.items() for r in rows])
         if model_figures is None:
             from pipeline.evaluation.model_figures import model_figures
         model_figures(ctx, fig_dir, plot_dir)

@@ -15,6 +15,7 @@ import torch
 from omegaconf import OmegaConf
 
 from pipeline import evaluate as E
+from pipeline.audio import speech_features
 from pipeline.config import compose
 from pipeline.data.zeggs_skeleton import zeggs_skeleton
 from pipeline.errors import UserError
@@ -25,6 +26,7 @@ from pipeline.motion import rotations as rot
 from pipeline.motion.bvh import bvh_to_local, local_to_bvh, read_bvh, write_bvh
 from pipeline.motion.features import extract
 
+LJSPEECH = Path(__file__).resolve().parents[1] / "pipeline" / "assets" / "ljspeech"
 FPS = 60.0
 SR = 16000
 SECONDS = 3.0
@@ -132,6 +134,10 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                   "mirror": False, "speed": 1.0, "start": starts[:-1], "stop": starts[1:],
                   "split": [sp for _, _, sp, _ in feats]}).to_csv(processed / "features" / "clips.csv", index=False)
     np.save(processed / "features" / "anim.npy", anim)
+    audio_cfg = compose([]).audio
+    np.save(processed / "features" / "audio.npy", np.concatenate(
+        [speech_features(sf.read(r["wav"], dtype="float32")[0], SR, audio_cfg, len(a), FPS)
+         for r, (*_, a) in zip(rows, feats)]))
     y = anim[:, :-3].astype(np.float64)
     stats = {"anim_input_mean": anim.mean(0), "anim_input_std": np.maximum(anim.std(0), 1e-3),
              "anim_output_mean": y.mean(0).astype(np.float32), "anim_output_std": np.maximum(y.std(0), 1e-3).astype(np.float32),
@@ -175,6 +181,13 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     cfg["evaluate"]["fd"].update(window=10, stride=5, frame_components=4)
     cfg["evaluate"]["figures"].update(pca_window_s=1.0, pc_demo_seconds=1.5)
     cfg["evaluate"]["previews"].update(heldout=1, unseen=1, seconds=0.5)
+    # Two shipped human clips cut to 2 s, two styles, the default two seeds: the real-speech path at test size.
+    human = root / "human"
+    human.mkdir()
+    for clip in sorted(LJSPEECH.glob("*.wav"))[:2]:
+        x, sr = sf.read(clip, dtype="float32")
+        sf.write(human / clip.name, x[: 2 * sr], sr)
+    cfg["evaluate"]["real_speech"].update(clips_dir=str(human), styles=["Neutral", "Happy"])
     cfg["evaluate"]["style_probe"]["min_gt_corr"] = 0.5
     return {"root": root, "cfg": cfg, "gt": gt, "skel": skel}
 
@@ -191,7 +204,13 @@ def stage(corpus: dict[str, Any]) -> dict[str, Any]:
 
 def test_metrics_json_has_every_key_with_finite_values(stage: dict[str, Any]) -> None:
     m = stage["metrics"]
-    assert set(m) == {"heldout", "unseen"}
+    assert set(m) == {"heldout", "unseen", "real_speech", "voice"}
+    for key in ("beat_align", "beat_align_shifted", "margin", "wins"):
+        assert m["real_speech"][key] is not None, key
+    assert m["real_speech"]["n_clips"] == 2
+    assert m["real_speech"]["margin"] == pytest.approx(m["real_speech"]["beat_align"]
+                                                       - m["real_speech"]["beat_align_shifted"])
+    assert m["voice"]["fd_to_human"] > 0
     for set_name, extra in (("heldout", HELDOUT), ("unseen", UNSEEN)):
         for key in COMMON + extra + [f"{k}_gt" for k in WITH_GT]:
             assert m[set_name].get(key) is not None, f"{set_name}.{key} missing or undefined"
@@ -209,7 +228,7 @@ def test_figures_plots_and_previews_are_written(stage: dict[str, Any]) -> None:
     fig = stage["reports"] / "figures"
     expected = ["style_pca.png", "pc1_root_velocity.png", "pc2_hand_trajectories.png", "training_all.png",
                 "heldout_per_style_hand_height.png", "heldout_per_style_sway.png", "heldout_per_style_beat_align.png",
-                "unseen_hand_height_by_style.png"]
+                "unseen_hand_height_by_style.png", "beat_align_matched_vs_shifted.png"]
     for name in expected:
         assert (fig / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     plots = stage["reports"] / "plots"
@@ -229,6 +248,10 @@ def test_style_following_and_beats_reflect_how_the_outputs_were_made(stage: dict
     # The motion's speed minima sit on the audio clicks; another take's clicks have another phase.
     assert h["beat_align_gt"] > h["beat_align_mismatched_gt"] + 0.1
     assert h["beat_align"] > h["beat_align_mismatched_gt"] + 0.1
+    # Shifting the clicks breaks their timing: every take scores lower shifted (the clicks are periodic, so the
+    # mean over shifts of a Gaussian window of sigma 3 frames on a 30-frame period is about 0.25).
+    assert h["wins_shifted"] == 1.0 and h["margin_shifted"] > 0.3
+    assert 0.1 < h["beat_align_shifted"] < 0.45
     # The arm-angle parameter is measurable from motion, and followed; a constant one is not a style property.
     assert "arm" in h["style_corr_params"] and h["style_corr_params"]["arm"] > 0.9
     assert not any(k.startswith("stroke_dir") for k in h["style_param_probe_r"])

@@ -38,3 +38,14 @@ previews:
   heldout: 2                     # held-out samples rendered side by side (GT | generated | mismatched)
   unseen: 1
   seconds: 8.0
+# Speech sync on recorded human speech (pipeline/evaluation/real_speech.py): the heldout set's model generates
+# for every clip in clips_dir with the first `split` take of each style as the example, `seeds` seeds from
+# `seed`, from the training mean pose. Baseline (also for the held-out set): the clip's own onsets shifted
+# circularly by every frame from min_shift_s to T - min_shift_s. clips_dir: null skips it.
+real_speech:
+  clips_dir: pipeline/assets/ljspeech   # 12 LJ Speech clips, public domain (README.md there)
+  styles: [Neutral, Happy, Angry]
+  split: heldout
+  seed: 0
+  seeds: 2
+  min_shift_s: 0.5

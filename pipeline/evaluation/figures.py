@@ -216,3 +216,29 @@ def model_curves(model_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
             for term, curve in read_curves(f).items():
                 out[term if term not in out else f"{f.stem}/{term}"] = curve
     return out
+
+
+def matched_vs_shifted(sets: Mapping[str, Sequence[Mapping[str, Any]]], path: Path, dpi: int = 110) -> Path:
+    """Per clip: beat alignment with its own onsets (y) against the same onsets shifted in time (x), per set;
+    above the diagonal the motion's timing follows this audio."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 5.2))
+    vals = [v for rows in sets.values() for r in rows for v in (r["matched"], r["shifted"])]
+    lo, hi = (min(vals), max(vals)) if vals else (0.0, 1.0)
+    pad = 0.05 * max(hi - lo, 0.1)
+    ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.6", linewidth=1.0, linestyle="--")
+    for (label, rows), marker in zip(sets.items(), "os^D"):
+        if not rows:
+            continue
+        x = np.array([r["shifted"] for r in rows])
+        y = np.array([r["matched"] for r in rows])
+        ax.scatter(x, y, s=24, marker=marker, alpha=0.85,
+                   label=f"{label} ({len(rows)} clips, margin {np.mean(y - x):+.3f}, wins {np.mean(y > x):.0%})")
+    ax.set_xlim(lo - pad, hi + pad)
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("beat alignment, onsets shifted in time")
+    ax.set_ylabel("beat alignment, the clip's own onsets")
+    ax.set_title("Speech sync per clip")
+    ax.legend(fontsize=7, frameon=False, loc="upper left")
+    return _save(fig, path, dpi)

@@ -1,0 +1,156 @@
+"""Speech sync on recorded human speech, and the shifted-onset baseline it is read against.
+
+The model is trained on the corpus's own voice; what a user brings is a human recording. The evaluate stage
+generates motion for the shipped LJ Speech clips (pipeline/assets/ljspeech, public domain) with several style
+examples and seeds, and scores beat alignment (upper-body speed minima against audio onsets, Li et al. 2021)
+twice: against the clip's own onsets, and against the same onsets shifted circularly by every whole frame from
+`min_shift_s` to T - `min_shift_s` (the mean over shifts). The shift keeps the onsets' number and spacing and
+breaks only their timing, so matched - shifted measures what the motion's timing owes to this audio, and neither
+the beat rate nor the speech rate can raise it. The same baseline is scored for the synthetic held-out takes.
+
+`voice.fd_to_human` is the Fréchet distance between the per-frame speech features (log-mel + energy, the
+features stage's unnormalised audio.npy) of the corpus and of the shipped clips: how far the training voice's
+feature distribution lies from a human one.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from pipeline import metrics as M
+from pipeline.errors import UserError
+
+log = logging.getLogger(__name__)
+
+AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".aiff", ".aif", ".mp3")
+
+
+def motion_beats(positions: np.ndarray, names: Sequence[str], parents: np.ndarray, dt: float,
+                 smooth: float) -> np.ndarray:
+    """Motion beats as the evaluate stage finds them: minima of the smoothed mean upper-body joint speed."""
+    return M.motion_beat_frames(positions, M.upper_body_joints(names, parents), dt, smooth)
+
+
+def shift_frames(n_frames: int, fps: float, min_shift_s: float) -> np.ndarray:
+    """Every whole-frame circular shift from min_shift_s to T - min_shift_s (empty when the clip is too short)."""
+    lo = int(np.ceil(min_shift_s * fps))
+    return np.arange(lo, n_frames - lo + 1, dtype=np.float64)
+
+
+def shifted_beat_align(beats: np.ndarray, onsets: np.ndarray, n_frames: int, fps: float, sigma: float,
+                       min_shift_s: float) -> float:
+    """Mean over circular shifts of the onsets (number and spacing kept) of the beat alignment score.
+
+    NaN when there is no beat, no onset or no admissible shift (undefined, not zero).
+    """
+    m = np.asarray(beats, dtype=np.float64)
+    a = np.asarray(onsets, dtype=np.float64)
+    shifts = shift_frames(n_frames, fps, min_shift_s)
+    if m.size == 0 or a.size == 0 or shifts.size == 0:
+        return float("nan")
+    moved = np.mod(a[None, :] + shifts[:, None], float(n_frames))             # (S, A)
+    d2 = np.min((m[None, :, None] - moved[:, None, :]) ** 2, axis=2)          # (S, B)
+    return float(np.mean(np.exp(-d2 / (2.0 * sigma**2))))
+
+
+def clip_pair(positions: np.ndarray, names: Sequence[str], parents: np.ndarray, dt: float, onsets: np.ndarray,
+              beat_cfg: Mapping[str, Any], min_shift_s: float) -> tuple[float, float]:
+    """(matched, shifted) beat alignment of one clip's motion with its audio's onsets."""
+    beats = motion_beats(positions, names, parents, dt, float(beat_cfg["smooth"]))
+    onsets = np.asarray(onsets, dtype=np.float64)
+    n = int(positions.shape[0])
+    onsets = onsets[onsets < n]
+    sigma = float(beat_cfg["sigma"])
+    return (M.beat_align_score(beats, onsets, sigma),
+            shifted_beat_align(beats, onsets, n, 1.0 / dt, sigma, min_shift_s))
+
+
+def summary(rows: Sequence[Mapping[str, Any]], key: str = "clip") -> tuple[dict[str, float], list[dict[str, Any]]]:
+    """Per-clip means (over styles and seeds) of matched and shifted, and their summary: beat_align,
+    beat_align_shifted, margin (their difference) and wins (fraction of clips where matched > shifted)."""
+    table = pd.DataFrame(list(rows), columns=[key, "matched", "shifted"]).dropna()
+    if table.empty:
+        nan = float("nan")
+        return {"n_clips": 0, "beat_align": nan, "beat_align_shifted": nan, "margin": nan, "wins": nan}, []
+    per = table.groupby(key, sort=True)[["matched", "shifted"]].mean().reset_index()
+    matched, shifted = float(per["matched"].mean()), float(per["shifted"].mean())
+    out = {"n_clips": int(len(per)), "beat_align": matched, "beat_align_shifted": shifted,
+           "margin": matched - shifted, "wins": float(np.mean(per["matched"] > per["shifted"]))}
+    return out, per.rename(columns={key: "clip"}).to_dict("records")
+
+
+def list_clips(folder: Path) -> list[Path]:
+    """The audio files of the real-speech folder, sorted (UserError naming it if missing or empty)."""
+    if not folder.is_dir():
+        raise UserError("real-speech folder not found (evaluate.real_speech.clips_dir)", folder)
+    clips = sorted(p for p in folder.iterdir() if p.suffix.lower() in AUDIO_SUFFIXES)
+    if not clips:
+        raise UserError("no audio files in the real-speech folder (evaluate.real_speech.clips_dir)", folder)
+    return clips
+
+
+def style_examples(gt: pd.DataFrame, styles: Sequence[str], split: str, path: Path) -> list[dict[str, Any]]:
+    """The first take of `split` (else of any split) of each style: the examples the clips are generated with."""
+    out = []
+    for style in styles:
+        rows = gt[(gt["style"] == style) & (gt["split"] == split)]
+        if rows.empty:
+            rows = gt[gt["style"] == style]
+        if rows.empty:
+            raise UserError(f"no take of evaluate.real_speech style {style!r} in the corpus", path)
+        out.append(rows.sort_values("take").iloc[0].to_dict())
+    return out
+
+
+def generate_scores(gen: Any, clips: Sequence[Path], examples: Sequence[Mapping[str, Any]],
+                    onsets: Any, rcfg: Mapping[str, Any], beat_cfg: Mapping[str, Any],
+                    style_max_frames: int) -> tuple[list[dict[str, Any]], list[np.ndarray]]:
+    """Generate every clip x style example x seed from the training mean pose; one (matched, shifted) row each,
+    and the clips' speech features."""
+    from pipeline.generation.stage import central_window
+    from pipeline.motion.kinematics import fk
+
+    rows, feats = [], []
+    names, parents = list(gen.skeleton.names), np.asarray(gen.skeleton.parents)
+    dt = 1.0 / gen.fps
+    for clip in clips:
+        speech = gen.speech(clip)
+        feats.append(speech)
+        clip_onsets = onsets(clip)
+        for ex in examples:
+            start, stop = central_window(int(ex["frames"]), style_max_frames)
+            results = gen.generate(speech, [ex["bvh"]], frames=f"{start} {stop}", seed=int(rcfg["seed"]),
+                                   samples=int(rcfg["seeds"]), first_pose="mean", weights=[1.0], transitions=[])
+            for res in results:
+                _, gpos = fk(res.quats, res.positions, parents)
+                matched, shifted = clip_pair(gpos, names, parents, dt, clip_onsets, beat_cfg,
+                                             float(rcfg["min_shift_s"]))
+                rows.append({"clip": clip.stem, "style": ex["style"], "seed": res.seed, "matched": matched,
+                             "shifted": shifted})
+        log.info("real speech %s: %s", clip.name, ", ".join(f"{r['matched']:.3f}/{r['shifted']:.3f}"
+                                                           for r in rows if r["clip"] == clip.stem))
+    return rows, feats
+
+
+def corpus_speech_features(features_dir: Path) -> np.ndarray:
+    """The corpus's per-frame speech features (audio.npy rows of the un-mirrored, un-resampled clips)."""
+    path = features_dir / "audio.npy"
+    if not path.exists():
+        raise UserError("speech features not found (run the features stage first)", path)
+    audio = np.load(path, mmap_mode="r")
+    clips = pd.read_csv(features_dir / "clips.csv")
+    if "mirror" in clips:
+        clips = clips[~clips["mirror"].astype(str).str.lower().isin(["true", "1"])]
+    if "speed" in clips:
+        clips = clips[np.isclose(clips["speed"].astype(float), 1.0)]
+    return np.concatenate([np.asarray(audio[int(a):int(b)], dtype=np.float64)
+                           for a, b in zip(clips["start"], clips["stop"])])
+
+
+def fd_to_human(corpus: np.ndarray, human: Sequence[np.ndarray]) -> float:
+    """Fréchet distance between the corpus's and the human clips' per-frame speech-feature distributions."""
+    return M.frechet_distance(corpus, np.concatenate([np.asarray(h, dtype=np.float64) for h in human]))
