@@ -11,6 +11,9 @@ stages:
       deps:
         - pipeline/data/synthetic.py
         - pipeline/data/speech_synth.py
+        - pipeline/data/espeak.py
+        - pipeline/data/room.py
+        - pipeline/assets/words
         - pipeline/data/zeggs_skeleton.py
         - pipeline/motion/bvh.py
       params:

@@ -41,6 +41,7 @@ synth:
   - 22.0
   - 28.0
   sample_rate: 48000
+  voice: formant
   speech:
     lead_in_s:
     - 0.4
@@ -115,6 +116,86 @@ synth:
     - - 490
       - 1350
       - 1690
+  espeak:
+    voices:
+    - en-us
+    - en-us
+    - en
+    - en-gb-scotland
+    - en-us-nyc
+    - de
+    - fr
+    - es
+    - it
+    variants:
+    - m1
+    - m2
+    - m3
+    - m4
+    - m7
+    - f1
+    - f4
+    - klatt
+    - klatt3
+    rate_wpm:
+    - 135
+    - 205
+    pitch:
+    - 25
+    - 75
+    pitch_range:
+    - 30
+    - 90
+    word_gap_10ms:
+    - 0
+    - 3
+    words_per_sentence:
+    - 4
+    - 12
+    comma_prob: 0.15
+    lead_in_s:
+    - 0.4
+    - 0.9
+    lead_out_s:
+    - 0.5
+    - 1.0
+    pause_s:
+    - 0.25
+    - 0.7
+    phrase_gap_s: 0.12
+    level_dbfs: -20.0
+  room:
+    enabled: false
+    source_rates:
+    - 8000
+    - 11025
+    - 16000
+    - 22050
+    - 32000
+    - 44100
+    - 48000
+    highpass_hz:
+    - 40
+    - 250
+    lowpass_hz:
+    - 3400
+    - 20000
+    reverb_prob: 0.7
+    rt60_s:
+    - 0.15
+    - 0.8
+    drr_db:
+    - 0.0
+    - 12.0
+    snr_db:
+    - 12.0
+    - 40.0
+    noise_alpha:
+    - 0.0
+    - 2.0
+    level_dbfs:
+    - -32.0
+    - -14.0
   motion:
     stroke_lag_s: 0.05
     stroke_min_gap: 1.0

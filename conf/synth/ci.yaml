@@ -5,8 +5,11 @@ takes_per_style: 3
 heldout_per_style: 1
 take_seconds: [22.0, 28.0]
 sample_rate: 48000
+# Who speaks the corpus: `formant` (pipeline/data/speech_synth.py, a source-filter voice of its own plan) or
+# `espeak` (pipeline/data/espeak.py, the espeak-ng engine timed by its word and phoneme events).
+voice: formant
 
-# Speech (pipeline/data/speech_synth.py). Speaker and text are drawn per take, independently of the style,
+# Speech of the formant voice (pipeline/data/speech_synth.py). Speaker and text are drawn per take, independently of the style,
 # so that the style of a take can only be learnt from its motion (the style example), not from its audio.
 speech:
   lead_in_s: [0.4, 0.9]
@@ -38,6 +41,36 @@ speech:
   # F1, F2, F3 of a few vowels (the classic averages for adult speakers).
   vowels: [[730, 1090, 2440], [270, 2290, 3010], [530, 1840, 2480], [570, 840, 2410], [300, 870, 2240],
            [660, 1720, 2410], [490, 1350, 1690]]
+
+# The espeak-ng voice (pipeline/data/espeak.py): per take a voice (language; its words come from
+# pipeline/assets/words/<language>.txt) and a variant, prosody in espeak's units, and sentences of random words.
+espeak:
+  voices: [en-us, en-us, en, en-gb-scotland, en-us-nyc, de, fr, es, it]   # English drawn 5 times in 9
+  variants: [m1, m2, m3, m4, m7, f1, f4, klatt, klatt3]   # f2, f3, f5 differ between runs: not used
+  rate_wpm: [135, 205]             # words per minute
+  pitch: [25, 75]                  # 0-100 (base pitch)
+  pitch_range: [30, 90]            # 0-100 (intonation range)
+  word_gap_10ms: [0, 3]            # extra pause between words, in 10 ms units
+  words_per_sentence: [4, 12]
+  comma_prob: 0.15                 # a comma after a word (espeak pauses there)
+  lead_in_s: [0.4, 0.9]
+  lead_out_s: [0.5, 1.0]
+  pause_s: [0.25, 0.7]             # silence added between sentences
+  phrase_gap_s: 0.12               # a gap this long between two words ends a phrase
+  level_dbfs: -20.0                # active-speech RMS before the room
+
+# What a microphone and a room add (pipeline/data/room.py), drawn per take; any voice.
+room:
+  enabled: false
+  source_rates: [8000, 11025, 16000, 22050, 32000, 44100, 48000]   # recorded at this rate, then resampled
+  highpass_hz: [40, 250]           # microphone band: 2nd-order Butterworth corners
+  lowpass_hz: [3400, 20000]        # (capped at 0.45 x the source rate)
+  reverb_prob: 0.7                 # chance of a room; else close-talking, dry
+  rt60_s: [0.15, 0.8]              # reverberation time
+  drr_db: [0.0, 12.0]              # direct-to-reverberant energy ratio
+  snr_db: [12.0, 40.0]             # background noise below the active speech
+  noise_alpha: [0.0, 2.0]          # noise colour, 1/f^alpha (0 white, 1 pink, 2 brown)
+  level_dbfs: [-32.0, -14.0]       # recording level of the active speech
 
 # Motion (pipeline/data/synthetic.py), the same for every style.
 motion:

@@ -9,7 +9,7 @@ numpy Generator passed in, so one seed gives one waveform.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -39,6 +39,7 @@ class SpeechEvents:
     vowel: np.ndarray  # (S,) index into the vowel table
     phrases: np.ndarray  # (Q, 2) start, end of each phrase
     pauses: np.ndarray  # (P, 2) start, duration of the silences between phrases (and at the ends)
+    voice: Mapping[str, Any] = field(default_factory=dict)  # the speaker drawn (espeak: voice, prosody, text)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (rounded to the millisecond) for style_params.json."""
@@ -50,6 +51,7 @@ class SpeechEvents:
             "syllable_stress": self.stress.astype(int).tolist(),
             "phrases": r(self.phrases),
             "pauses": r(self.pauses),
+            **({"voice": dict(self.voice)} if self.voice else {}),
         }
 
 

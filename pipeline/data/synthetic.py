@@ -24,6 +24,7 @@ hands drift apart); legs are solved the same way to ankles fixed on the ground (
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import sys
@@ -40,6 +41,7 @@ from tqdm import tqdm
 
 from pipeline.cli import entry_point
 from pipeline.config import load_params
+from pipeline.data.room import ROOM_KEYS, apply_room
 from pipeline.data.speech_synth import SPEECH_KEYS, SpeechEvents, synthesize_speech
 from pipeline.data.zeggs_skeleton import standing_hips_height, toe_radius, zeggs_skeleton
 from pipeline.errors import UserError
@@ -63,8 +65,9 @@ MOTION_KEYS = (
     "loop_max_scale", "loop_max_gap_s", "loop_width", "other_hand", "pause_narrow_cm", "prep_scale", "rest_pause",
     "spine_follow", "stroke_lag_s", "stroke_min_gap", "sway_fore_aft", "toe_out", "wrist_stroke",
 )
-SYNTH_KEYS = ("takes_per_style", "heldout_per_style", "take_seconds", "sample_rate", "speech", "motion", "jitter",
-              "styles")
+SYNTH_KEYS = ("takes_per_style", "heldout_per_style", "take_seconds", "sample_rate", "voice", "speech", "espeak",
+              "room", "motion", "jitter", "styles")
+VOICES = ("formant", "espeak")
 # Parameters that a per-take draw may not push below these values.
 _FLOORS = {"stroke_amp": 0.0, "stroke_dur": 0.12, "sway_amp": 0.0, "sway_period": 0.8, "sway_yaw": 0.0,
            "bob": 0.0, "finger_curl": 0.0, "hand_spread": 8.0}
@@ -588,6 +591,15 @@ def check_settings(synth: Mapping[str, Any]) -> None:
         missing = [k for k in keys if k not in have]
         if missing:
             raise UserError(f"{group} lacks {', '.join(missing)}{hint}")
+    if synth["voice"] not in VOICES:
+        raise UserError(f"synth.voice must be one of {', '.join(VOICES)}, got {synth['voice']!r}")
+    from pipeline.data.espeak import ESPEAK_KEYS
+
+    for group, keys, have in (("synth.espeak", ESPEAK_KEYS if synth["voice"] == "espeak" else (), synth["espeak"]),
+                              ("synth.room", ROOM_KEYS + ("enabled",), synth["room"])):
+        missing = [k for k in keys if k not in have]
+        if missing:
+            raise UserError(f"{group} lacks {', '.join(missing)}{hint}")
 
 
 def style_table(synth: Mapping[str, Any], styles: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -619,7 +631,7 @@ def take_params(base: Mapping[str, Any], jitter: Mapping[str, float], rng: np.ra
 
 
 def take_rng(seed: int, number: int, stream: int) -> np.random.Generator:
-    """Independent generator per take and purpose (0: parameters, 1: speech, 2: motion)."""
+    """Independent generator per take and purpose (0: parameters, 1: speech, 2: motion, 3: microphone and room)."""
     return np.random.default_rng([int(seed), int(number), int(stream)])
 
 
@@ -645,6 +657,18 @@ def _plain(x: Any) -> Any:
     return x
 
 
+def speak(duration: float, rng: np.random.Generator, sr: int, synth: Mapping[str, Any]
+          ) -> tuple[np.ndarray, SpeechEvents]:
+    """`duration` seconds of speech in the voice `synth.voice` selects: (wave at `sr`, its events)."""
+    if synth["voice"] == "espeak":
+        from pipeline.data.espeak import espeak_speech
+
+        return espeak_speech(duration, rng, sr, synth["espeak"])
+    if synth["voice"] == "formant":
+        return synthesize_speech(duration, rng, sr, synth["speech"])
+    raise UserError(f"synth.voice must be one of {', '.join(VOICES)}, got {synth['voice']!r}")
+
+
 def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapping[str, Any], seed: int,
                     number: int, fps: float) -> tuple[dict[str, Any], np.ndarray, SpeechEvents, "Take"]:
     """One take numbered `number`: its jittered parameters, speech wave, speech events and motion."""
@@ -652,8 +676,10 @@ def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapp
     seconds = round(float(prng.uniform(*synth["take_seconds"])), 3)
     params = take_params(style_params, synth["jitter"], prng)
     n_frames = int(round(seconds * fps))
-    wave, events = synthesize_speech(n_frames / fps, take_rng(seed, number, 1), int(synth["sample_rate"]),
-                                     synth["speech"])
+    wave, events = speak(n_frames / fps, take_rng(seed, number, 1), int(synth["sample_rate"]), synth)
+    if synth["room"]["enabled"]:
+        wave, room = apply_room(wave, int(synth["sample_rate"]), take_rng(seed, number, 3), synth["room"])
+        events = dataclasses.replace(events, voice={**events.voice, "room": room})
     take = generate_motion(skel, params, events, n_frames, fps, synth["motion"], take_rng(seed, number, 2))
     return params, wave, events, take
 
