@@ -82,6 +82,12 @@ def test_every_stage_produced_its_outputs(repro: Repro) -> None:
     assert held["beat_align"] > held["beat_align_mismatched_gt"] + 0.05
     assert held["style_corr_hand_height"] > 0.8
     assert held["style_corr_sway"] > 0.6
+    # Timing, not rate: the same onsets shifted in time score lower on the synthetic held-out takes.
+    assert held["margin_shifted"] > 0.05
+    # Real-speech scores and the voice's distance to human speech are in every run.
+    assert {"beat_align", "beat_align_shifted", "margin", "wins", "n_clips"} <= set(metrics["real_speech"])
+    assert metrics["real_speech"]["n_clips"] == 12 and metrics["voice"]["fd_to_human"] > 0
+    assert (root / "reports/figures/beat_align_matched_vs_shifted.png").is_file()
     # Oration clears the highest training style by 1.1 cm in the README run, less than rounding can move
     # it; the unseen style must still land at the top of the training range, far above the corpus mean.
     unseen = metrics["unseen"]
