@@ -7,6 +7,11 @@ user's data under `data/raw/` is never touched): `NNN_Style_K_x_1_0.bvh` (60 fps
 `style_params.json` (every generator parameter per style and per take, the stroke times and the measured
 hand height, spread and sway of every take, so that evaluation can check that generated motion follows them).
 
+The voice is `synth.voice`: `formant` (pipeline/data/speech_synth.py, a source-filter voice reading its own
+plan) or `espeak` (pipeline/data/espeak.py, espeak-ng timed by its word and phoneme events); with
+`synth.room.enabled`, a drawn microphone and room are applied to it (pipeline/data/room.py). Either way the
+motion is timed to the returned SpeechEvents.
+
 The motion is built from a few signals, all vectorised over frames:
 - beat strokes: hits a fixed lag after stressed syllables' onsets; within a phrase the hands travel a loop
   from hit to hit (a circle through the hit, across the arm, at the style's stroke speed) so that the
