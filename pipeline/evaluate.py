@@ -298,7 +298,10 @@ def real_speech(ctx: Context) -> tuple[dict[str, Any], dict[str, Any], list[dict
     rows, feats = RS.generate_scores(gen, clips, examples, ctx.onsets, rcfg, ctx.ecfg["beat"],
                                      int(ctx.cfg["generate"]["stage"]["style_max_frames"]))
     metrics, per_clip = RS.summary(rows)
-    voice = {"fd_to_human": RS.fd_to_human(RS.corpus_speech_features(ctx.processed / "features"), feats)}
+    with np.load(ctx.processed / "features" / "stats.npz") as st:
+        a_mean, a_std = st["audio_input_mean"].astype(np.float64), st["audio_input_std"].astype(np.float64)
+    voice = {"fd_to_human": RS.fd_to_human(RS.corpus_speech_features(ctx.processed / "features"), feats, a_mean,
+                                           a_std)}
     log.info("real speech (%d clips x %d styles x %d seeds): matched %.3f, shifted %.3f, margin %+.3f, wins %.0f %%;"
              " voice FD to human %.1f", len(clips), len(examples), int(rcfg["seeds"]), metrics["beat_align"],
              metrics["beat_align_shifted"], metrics["margin"], 100 * metrics["wins"], voice["fd_to_human"])

@@ -67,8 +67,11 @@ def test_summary_averages_per_clip_first() -> None:
 def test_fd_to_human_zero_for_the_same_distribution_and_grows_with_a_shift() -> None:
     rng = np.random.default_rng(2)
     a = rng.normal(size=(4000, 5))
-    assert RS.fd_to_human(a, [a[:2000], a[2000:]]) == pytest.approx(0.0, abs=1e-9)
-    assert RS.fd_to_human(a, [a + 1.0]) == pytest.approx(5.0, rel=1e-6)
+    one, zero = np.ones(5), np.zeros(5)
+    assert RS.fd_to_human(a, [a[:2000], a[2000:]], zero, one) == pytest.approx(0.0, abs=1e-9)
+    assert RS.fd_to_human(a, [a + 1.0], zero, one) == pytest.approx(5.0, rel=1e-6)
+    # In the model's input units: a shift of 0.1 in a bin whose std is 0.1 counts 1.
+    assert RS.fd_to_human(a * 0.1, [a * 0.1 + 0.1], zero, np.full(5, 0.1)) == pytest.approx(5.0, rel=1e-6)
 
 
 def test_missing_or_empty_clip_folder_is_refused(tmp_path: Path) -> None:

@@ -9,8 +9,8 @@ breaks only their timing, so matched - shifted measures what the motion's timing
 the beat rate nor the speech rate can raise it. The same baseline is scored for the synthetic held-out takes.
 
 `voice.fd_to_human` is the Fréchet distance between the per-frame speech features (log-mel + energy, the
-features stage's unnormalised audio.npy) of the corpus and of the shipped clips: how far the training voice's
-feature distribution lies from a human one.
+features stage's audio.npy, normalised with its audio statistics as the model's input is) of the corpus and
+of the shipped clips: how far the training voice's feature distribution lies from a human one.
 """
 from __future__ import annotations
 
@@ -151,6 +151,9 @@ def corpus_speech_features(features_dir: Path) -> np.ndarray:
                            for a, b in zip(clips["start"], clips["stop"])])
 
 
-def fd_to_human(corpus: np.ndarray, human: Sequence[np.ndarray]) -> float:
-    """Fréchet distance between the corpus's and the human clips' per-frame speech-feature distributions."""
-    return M.frechet_distance(corpus, np.concatenate([np.asarray(h, dtype=np.float64) for h in human]))
+def fd_to_human(corpus: np.ndarray, human: Sequence[np.ndarray], mean: np.ndarray, std: np.ndarray) -> float:
+    """Fréchet distance between the corpus's and the human clips' per-frame speech-feature distributions, both
+    normalised as the model's input is (`mean`, `std`: the features stage's audio statistics); the raw
+    log-mel bins vary by about 0.01, so unnormalised the distance would be set by the energy bin alone."""
+    human_all = np.concatenate([np.asarray(h, dtype=np.float64) for h in human])
+    return M.frechet_distance(M.normalise(corpus, mean, std), M.normalise(human_all, mean, std))
