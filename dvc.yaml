@@ -11,6 +11,9 @@ stages:
       deps:
         - pipeline/data/synthetic.py
         - pipeline/data/speech_synth.py
+        - pipeline/data/espeak.py
+        - pipeline/data/room.py
+        - pipeline/assets/words
         - pipeline/data/zeggs_skeleton.py
         - pipeline/motion/bvh.py
       params:
@@ -163,6 +166,7 @@ stages:
       - models/no_oration/plots/loss.csv
       - outputs/heldout
       - outputs/unseen
+      - pipeline/assets/ljspeech
     params: [evaluate, generate, features, audio, data.fps, data.unseen_style, data.raw_dir, paths]
     metrics:
       - reports/metrics.json:
