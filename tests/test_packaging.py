@@ -41,3 +41,10 @@ def test_console_scripts_are_declared(installed: Path) -> None:
     for name, target in [("zeggs-generate", "pipeline.generate:main"), ("zeggs-stats", "analysis.__main__:main")]:
         assert f"{name} = {target}" in entry_points
     assert (installed / "bin" / "zeggs-generate").is_file()
+
+
+def test_data_files_ship_in_the_wheel(installed: Path) -> None:
+    """What the code reads beside its modules: the take list of the release and the shipped speech clips."""
+    assert (installed / "pipeline" / "data" / "zeggs_takes.csv").is_file()
+    assert len(list((installed / "pipeline" / "assets" / "ljspeech").glob("*.wav"))) >= 10
+    assert (installed / "pipeline" / "conf" / "experiment" / "paper_smoke.yaml").is_file()
