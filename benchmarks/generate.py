@@ -3,8 +3,8 @@
 Batch 1: 600 frames of speech with a 600-frame style example (style and speech encoding included;
 audio and BVH feature extraction timed apart), for the training-code loop (`ZeroEGGS.unroll`), the
 fused inference loop in fp32, and with bf16 / int8 weights in the per-frame matmuls, each with the
-frame loop on all threads or on one (`_loop1thread`: the process still has 2; chunk-wide work uses both). Batched: 64 clips
-generated in one batch. Prints key=value lines; `max_abs_err_vs_fp32` is the largest absolute
+frame loop on all threads or on one (`_loop1thread`: the process still has 2; chunk-wide work uses both).
+Batched: 64 clips generated in one batch. Prints key=value lines; `max_abs_err_vs_fp32` is the largest absolute
 difference of the raw pose output (y, 600 frames) between the fastest reduced-precision loop and fp32,
 `rel_err_vs_fp32` the same divided by the fp32 output's standard deviation.
 """

@@ -174,8 +174,8 @@ def main() -> None:
     for key in ("fwd_s", "loss_s", "bwd_s", "step_s"):
         print(f"{key}={med[key]:.3f}")
     print(f"projected_hours_120k={med['s_per_iter'] * 120000 / 3600:.1f}")
-    for key, value in (("model", args.model), ("precision", args.precision), ("device", args.device), ("threads", args.threads),
-                       ("batch", args.batch), ("window", args.window)):
+    for key, value in (("model", args.model), ("precision", args.precision), ("device", args.device),
+                       ("threads", args.threads), ("batch", args.batch), ("window", args.window)):
         print(f"{key}={value}")
 
     if not args.skip_reference:

@@ -142,7 +142,8 @@ def fd_raw(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], mea
     a = raw_window_features(generated, mean, std, pca, length, stride)
     b = raw_window_features(reference, mean, std, pca, length, stride)
     if a.shape[0] < 2 or b.shape[0] < 2:
-        raise UserError(f"fd_raw needs at least 2 windows of {length} frames per set, got {a.shape[0]} and {b.shape[0]}")
+        raise UserError(f"fd_raw needs at least 2 windows of {length} frames per set, "
+                        f"got {a.shape[0]} and {b.shape[0]}")
     return frechet_distance(a, b)
 
 

@@ -305,7 +305,8 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
     model.to(device).train()
     net: torch.nn.Module = model
     if ddp.world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[ddp.local_rank] if device.type == "cuda" else None)
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[ddp.local_rank] if device.type == "cuda" else None)
     opt = torch.optim.RAdam(model.parameters(), lr=float(tcfg["optimizer"]["lr"]), eps=float(tcfg["optimizer"]["eps"]))
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=int(tcfg["lr_decay_every"]), gamma=float(tcfg["lr_decay"]))
     loss_fn = LossFn(tcfg, model, parents)
@@ -476,8 +477,8 @@ def train_variants(variants: Sequence[str], overrides: Sequence[str], jobs: int)
             while pending and len(running) < max(1, jobs) and not code:
                 name = pending.pop(0)
                 env = dict(os.environ, **{_BAR_ENV: str(len(running))})
-                running[name] = subprocess.Popen([sys.executable, "-m", "pipeline.train", f"variant={name}", *overrides],
-                                                 env=env)
+                running[name] = subprocess.Popen(
+                    [sys.executable, "-m", "pipeline.train", f"variant={name}", *overrides], env=env)
             time.sleep(0.2)
             for name, proc in list(running.items()):
                 rc = proc.poll()

@@ -48,7 +48,8 @@ def test_stage_commands_exist_as_modules() -> None:
         cmd = spec["cmd"]
         assert cmd.startswith("python -m "), name
         module = cmd.split()[2]
-        out = subprocess.run([sys.executable, "-c", f"import importlib.util as u; print(u.find_spec('{module}') is not None)"],
+        out = subprocess.run([sys.executable, "-c",
+                              f"import importlib.util as u; print(u.find_spec('{module}') is not None)"],
                              capture_output=True, text=True, cwd=ROOT)
         assert out.stdout.strip() == "True", f"stage {name}: module {module} not found"
 

@@ -118,7 +118,8 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             split = "heldout" if k == TAKES - 1 else "train"
             rows.append({"take": take, "style": style, "bvh": str(raw / f"{take}.bvh"), "wav": str(raw / f"{take}.wav"),
                          "frames": len(q), "seconds": SECONDS, "split": split})
-            params_json["takes"][take] = {"style": style, "params": {"arm": a, "sway_amp": s, "stroke_dir": [0.1, -0.8, 0.6]},
+            params_json["takes"][take] = {"style": style,
+                                          "params": {"arm": a, "sway_amp": s, "stroke_dir": [0.1, -0.8, 0.6]},
                                           "strokes": {"apex_s": list(np.arange(ph, SECONDS, PERIOD))}}
             phases[take] = (a, s, ph)
             f = extract(q, p, skel.parents, list(skel.names), 1 / FPS)
@@ -140,7 +141,8 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
          for r, (*_, a) in zip(rows, feats)]))
     y = anim[:, :-3].astype(np.float64)
     stats = {"anim_input_mean": anim.mean(0), "anim_input_std": np.maximum(anim.std(0), 1e-3),
-             "anim_output_mean": y.mean(0).astype(np.float32), "anim_output_std": np.maximum(y.std(0), 1e-3).astype(np.float32),
+             "anim_output_mean": y.mean(0).astype(np.float32),
+             "anim_output_std": np.maximum(y.std(0), 1e-3).astype(np.float32),
              "audio_input_mean": np.zeros(81, np.float32), "audio_input_std": np.ones(81, np.float32)}
     np.savez(processed / "features" / "stats.npz", **stats)
     models = root / "models"
@@ -158,7 +160,8 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         for r in rows:
             if r["split"] != "heldout" or r["style"] not in styles:
                 continue
-            examples = [r["take"]] + [o["take"] for o in rows if o["style"] == r["style"] and o["take"] != r["take"]][:1]
+            examples = [r["take"]] + [o["take"] for o in rows
+                                      if o["style"] == r["style"] and o["take"] != r["take"]][:1]
             for ex in examples:
                 a, s, _ = phases[ex]
                 ph = phases[r["take"]][2]

@@ -39,7 +39,8 @@ def _arm(side: str, s: float, ind: int) -> str:
     ])
     hand = _joint(f"{side}Hand", (s * 25, 0, 0), fingers, ind + 3)
     return _joint(f"{side}Shoulder", (s * 4, 20, 0),
-                  _joint(f"{side}Arm", (s * 14, 0, 0), _joint(f"{side}ForeArm", (s * 28, 0, 0), hand, ind + 2), ind + 1),
+                  _joint(f"{side}Arm", (s * 14, 0, 0),
+                         _joint(f"{side}ForeArm", (s * 28, 0, 0), hand, ind + 2), ind + 1),
                   ind)
 
 

@@ -84,7 +84,8 @@ def test_resume_equals_an_uninterrupted_run(features, tmp_path):
 
 
 def test_prefetch_thread_gives_the_same_run_and_resumes_exactly(features, tmp_path):
-    plain = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=0"), "all", tmp_path / "a")
+    plain = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=0"), "all",
+                  tmp_path / "a")
     ahead = tmp_path / "b"
     train(_cfg(features, "train.iters=4", "train.checkpoint_every=2", "train.prefetch=3"), "all", ahead)
     resumed = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=3",

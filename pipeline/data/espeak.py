@@ -3,9 +3,9 @@
 The library and its voice data come from the PyPI wheel `espeakng-loader`; pipeline/data/espeak_engine.py
 drives it in a worker process of its own per take (why: see there). Its events: WORD events open a word,
 PHONEME events carry the phoneme's name (primary stress as a leading `'`, secondary as `,`; pauses are named
-`_`, `_:`, ...) and its start in ms. From them `utterance_events` builds the same `SpeechEvents` the formant voice plans: one
-syllable per vowel phoneme (its onset at the consonant before the vowel, or the word's first phoneme), stressed
-when the vowel carries `'`, words from WORD events, phrases split where the gap between two words reaches
+`_`, `_:`, ...) and its start in ms. From them `utterance_events` builds the same `SpeechEvents` the formant voice
+plans: one syllable per vowel phoneme (its onset at the consonant before the vowel, or the word's first phoneme),
+stressed when the vowel carries `'`, words from WORD events, phrases split where the gap between two words reaches
 `phrase_gap_s`, and pauses between phrases, so that the gesture generator times strokes, holds and rests to
 the engine's speech exactly as to its own plan.
 

@@ -513,7 +513,8 @@ def generate_motion(
             ankle = np.broadcast_to([sx * float(params["stance"]), ankle_h, motion["ankle_forward"]], (F, 3))
             pole = Pw[:, j] + np.array([sx * 6.0, -25.0, 60.0])
             knee, foot = ix[f"{side}Leg"], ix[f"{side}Foot"]
-            self_ik(local, Rw, Pw, j, knee, foot, ankle, pole, (0.995, 0.9995), np.array([0.0, 0.0, -1.0]), off, parents)
+            self_ik(local, Rw, Pw, j, knee, foot, ankle, pole, (0.995, 0.9995), np.array([0.0, 0.0, -1.0]), off,
+                    parents)
             # Foot flat on the ground, turned out a little; its local rotation is relative to the shin.
             shin_world = Rw[:, p] @ local[:, j] @ local[:, knee]
             foot_world = _ry(np.full(F, sx * motion["toe_out"] * deg))
@@ -539,7 +540,8 @@ def generate_motion(
     return Take(quats=quats, positions=positions, strokes=strokes, measured=measured)
 
 
-def _loop_plane(arm: np.ndarray, side: np.ndarray, into: np.ndarray, across: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _loop_plane(arm: np.ndarray, side: np.ndarray, into: np.ndarray,
+                across: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Axes (F, 3) of a stroke loop across the arm: the first as close to the stroke direction `into` as the
     plane allows (or to `across` where `into` runs along the arm), at a fixed angle to a frame built on the
     body's side axis, so that the axes turn smoothly with the arm and never flip."""
@@ -695,7 +697,8 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
     n_takes = int(synth["takes_per_style"])
     n_held = int(synth["heldout_per_style"])
     if n_takes < 1 or not 0 <= n_held < n_takes:
-        raise UserError(f"synth: need takes_per_style >= 1 and 0 <= heldout_per_style < takes_per_style, got {n_takes}, {n_held}")
+        raise UserError("synth: need takes_per_style >= 1 and 0 <= heldout_per_style < takes_per_style, "
+                        f"got {n_takes}, {n_held}")
     sr = int(synth["sample_rate"])
     motion = synth["motion"]
     rows, takes_json = [], {}

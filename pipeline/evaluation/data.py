@@ -129,7 +129,8 @@ def gt_motion(cache: MotionCache, row: Mapping[str, Any]) -> Motion:
 # ------------------------------------------------------------------------------------------ output sets
 
 def _resolve(value: str, base: Path) -> Path:
-    """A manifest path: as written when it exists (absolute or relative to the working folder), else beside the manifest."""
+    """A manifest path: as written when it exists (absolute or relative to the working folder), else beside the
+    manifest."""
     p = Path(value)
     if p.is_absolute() or p.exists():
         return p

@@ -198,7 +198,8 @@ def set_metrics(gen: Sequence[Motion], ref: Sequence[Motion], onsets: Onsets, me
     gen_beats = [beat_align(g, onsets(g.wav), bcfg) for g in gen]
     out["beat_align"] = _nanmean(gen_beats)
     out["beat_align_gt"] = _nanmean([beat_align(r, onsets(r.wav), bcfg) for r in ref])
-    mism = [beat_align(m, onsets(d.wav), bcfg, frames=min(m.frames, d.frames)) for m, d in mismatched_pairs(ref, donors)]
+    mism = [beat_align(m, onsets(d.wav), bcfg, frames=min(m.frames, d.frames))
+            for m, d in mismatched_pairs(ref, donors)]
     out["beat_align_mismatched_gt"] = _nanmean(mism)
     out["beat_align_above_mismatched"] = out["beat_align"] - out["beat_align_mismatched_gt"]
 

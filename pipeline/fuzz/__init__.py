@@ -1,1 +1,2 @@
-"""Fuzzing of every reader of user input: mutations, targets, and the long-running fuzzer (`python -m pipeline.fuzz`)."""
+"""Fuzzing of every reader of user input: mutations, targets, and the long-running fuzzer
+(`python -m pipeline.fuzz`)."""

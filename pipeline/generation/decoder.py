@@ -11,8 +11,8 @@
   recurrent gates and the 6 root-velocity outputs the character update needs;
 - the full 1131-d pose is decoded after each chunk from the stored top states in one matmul.
 
-Per frame that leaves three matrix-vector products (for two GRU layers) and the GRU gate arithmetic; the (yaw-only) character
-update runs in numpy on a few numbers per take. The speech encoder is
+Per frame that leaves three matrix-vector products (for two GRU layers) and the GRU gate arithmetic; the (yaw-only)
+character update runs in numpy on a few numbers per take. The speech encoder is
 run chunk by chunk with as much context as its receptive field needs, so the result is the same as
 encoding the whole clip at once while memory stays bounded by the chunk size (plus the output itself).
 Weights may be stored in bfloat16 or int8 (`precision`) for speed; the state, the gate arithmetic and the

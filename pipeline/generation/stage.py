@@ -122,7 +122,8 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
                 gen.write([res], tmp / name, audio["wav"], into=tmp)
                 rows.append({"file": name, "take": audio["take"], "label": audio["style"], "audio": audio["wav"],
                              "condition": job["condition"], "style": style["bvh"], "style_take": style["take"],
-                             "style_split": style["split"], "style_start": start, "style_stop": stop, "model": set_cfg["model"],
+                             "style_split": style["split"], "style_start": start, "style_stop": stop,
+                             "model": set_cfg["model"],
                              "checkpoint": str(checkpoint), "seed": res.seed, "temperature": float(st.temperature),
                              "first_pose": str(st.first_pose)})
         table = pd.DataFrame(rows, columns=MANIFEST_COLUMNS)

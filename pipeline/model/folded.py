@@ -79,7 +79,8 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
         if skip is not None and frames > 2:  # frame i's input sees the skip of frame i - 1's output
             skip_fold = w_pose[:, :Y] @ (scale[:, None] * skip)                  # (4H, D_e)
             const = const + style[:, 1:-1].to(f32) @ skip_fold.T
-        root_skip = (style.to(f32) @ (out_std[root_idx, None] * skip[root_idx]).T).unbind(1) if skip is not None else None
+        root_skip = ((style.to(f32) @ (out_std[root_idx, None] * skip[root_idx]).T).unbind(1)
+                     if skip is not None else None)
         if const is not None:
             pre_cond = torch.cat([pre_cond[:, :2], pre_cond[:, 2:] + const], dim=1)
     pc = pre_cond.unbind(1)  # per frame, unbound once (indexing in the loop zero-fills full gradients)

@@ -150,7 +150,8 @@ def load_mapped(module: nn.Module, state: Mapping[str, torch.Tensor], table: Map
         raise UserError(f"checkpoint has tensors this model lacks, e.g. {extra[0]!r}", source)
     for key, value in mapped.items():
         if tuple(value.shape) != tuple(own[key].shape):
-            raise UserError(f"{key}: shape {tuple(value.shape)} in the checkpoint, {tuple(own[key].shape)} in the model "
+            raise UserError(f"{key}: shape {tuple(value.shape)} in the checkpoint, "
+                            f"{tuple(own[key].shape)} in the model "
                             "(check the model config)", source)
     module.load_state_dict({k: v.to(own[k].dtype) for k, v in mapped.items()}, strict=True)
 

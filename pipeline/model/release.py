@@ -103,9 +103,11 @@ def model_config(opts: Mapping, paths: Mapping[str, Path], ckpts: Mapping[str, i
             raise UserError(f"has no tensor {key!r}", paths[role])
         return tuple(sd[key].shape)
 
-    cfg["speech"].update(hidden_dim=int(_get(sp, "nhidden", src)), output_dim=int(_get(sp, "speech_encoding_size", src)),
+    cfg["speech"].update(hidden_dim=int(_get(sp, "nhidden", src)),
+                         output_dim=int(_get(sp, "speech_encoding_size", src)),
                          kernel_size=shape(speech_sd, "layer1.weight", "speech")[-1])
-    cfg["style"].update(hidden_dim=int(_get(st, "nhidden", src)), embedding_dim=int(_get(st, "style_encoding_size", src)),
+    cfg["style"].update(hidden_dim=int(_get(st, "nhidden", src)),
+                        embedding_dim=int(_get(st, "style_encoding_size", src)),
                         kernel_size=shape(style_sd, "encoder.convs.0.conv.weight", "style")[-1],
                         gaze_zero="raw")  # the authors zero the raw gaze, then normalise (DESIGN.md section 2)
     attn = ckpts["style"].modules.get("encoder.blocks.0.attention.multi_head_attention")

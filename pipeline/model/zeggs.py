@@ -103,7 +103,8 @@ class ZeroEGGS(nn.Module):
         # so the encoder sees -mean/std there. Checkpoints written before the key existed zeroed after.
         self.gaze_zero = str(style.get("gaze_zero", "normalised"))
         if self.gaze_zero not in GAZE_ZERO_MODES:
-            raise UserError(f"model.style.gaze_zero must be one of {', '.join(GAZE_ZERO_MODES)}, got {self.gaze_zero!r}")
+            raise UserError(f"model.style.gaze_zero must be one of {', '.join(GAZE_ZERO_MODES)}, "
+                            f"got {self.gaze_zero!r}")
         self.style_encoder = StyleEncoder(self.layout.input_dim, style["hidden_dim"], style["embedding_dim"],
                                           style["heads"], style["conv_dropout"], style["attn_dropout"],
                                           style.get("kernel_size", 3))
@@ -137,7 +138,8 @@ class ZeroEGGS(nn.Module):
         """Raw audio features (B, T, 81) -> speech embeddings (B, T, D_s)."""
         return self.speech_encoder((audio - self.audio_input_mean) / _safe_std(self.audio_input_std))
 
-    def encode_style(self, anim: torch.Tensor, lengths: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode_style(self, anim: torch.Tensor,
+                     lengths: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Raw style example frames (B, M, 15J+9) -> mu, logvar; the gaze block is zeroed (not a style cue),
         after or before normalisation as `model.style.gaze_zero` says."""
         y = self.layout.output_dim
@@ -192,7 +194,8 @@ class ZeroEGGS(nn.Module):
         return {"pose": poses, "root_pos": torch.stack(rpos_seq, 1), "root_rot": quat_from_yaw(torch.stack(yaw_seq, 1))}
 
     def unroll_folded(self, speech: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor,
-                      root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
+                      root_pos: torch.Tensor, root_rot: torch.Tensor,
+                      gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
         """`unroll` through the folded decoder weights (same arguments, outputs and maths; differentiable)."""
         return folded_unroll(self, speech, style, first_pose, root_pos, root_rot, gaze_target)
 

@@ -205,7 +205,8 @@ def _parse_hierarchy(
         channels.append([])
         tok, bline = toks.next(f"'{{' after joint '{name}'")
         if tok != "{":
-            raise toks.error(f"expected '{{' after joint '{name}', found '{tok}' (joint names may not contain spaces)", bline)
+            raise toks.error(f"expected '{{' after joint '{name}', found '{tok}' "
+                             "(joint names may not contain spaces)", bline)
         has_channels = False
         while True:
             tok, tline = toks.next(f"'}}' closing joint '{name}'")
@@ -236,7 +237,8 @@ def _parse_hierarchy(
     parse_joint(-1, item[1])
     rest = toks.peek()
     if rest is not None:
-        what = "a second ROOT (several skeletons in one file are not supported)" if rest[0] == "ROOT" else f"'{rest[0]}'"
+        what = ("a second ROOT (several skeletons in one file are not supported)" if rest[0] == "ROOT"
+                else f"'{rest[0]}'")
         raise toks.error(f"unexpected {what} after the ROOT joint", rest[1])
     return (
         names,

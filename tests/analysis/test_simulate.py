@@ -98,7 +98,8 @@ def test_simulation_shows_the_papers_reported_effects(simulated):
     res = analyse(load_runs(simulated[1], Options()), Options())
     sel = dict(zip(zip(res.selection["study"], res.selection["dataset"]), res.selection["selected"]))
     ph = res.posthoc[res.posthoc["term"] == "system"]
-    keep = [(m == "emmeans") == (sel[(s, d)] == "rm_anova") for m, s, d in zip(ph["method"], ph["study"], ph["dataset"])]
+    keep = [(m == "emmeans") == (sel[(s, d)] == "rm_anova")
+            for m, s, d in zip(ph["method"], ph["study"], ph["dataset"])]
     p = ph[keep].set_index(["study", "dataset", "contrast"])["p"]
     for (study, dataset, contrast), value in p.items():
         if contrast.startswith("GT - "):

@@ -2,8 +2,6 @@
 strokes timed to its stressed syllables, a real WAV read back through librosa, and the microphone/room model."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import soundfile as sf

@@ -30,7 +30,8 @@ def write_take(folder, take: str, seconds: float, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     frames = int(seconds * 60)
     t = np.arange(frames)[:, None, None] / 60.0
-    euler = 20 * np.sin(2 * np.pi * rng.uniform(0.2, 1.0, (1, len(NAMES), 3)) * t + rng.uniform(0, 6, (1, len(NAMES), 3)))
+    euler = 20 * np.sin(2 * np.pi * rng.uniform(0.2, 1.0, (1, len(NAMES), 3)) * t
+                        + rng.uniform(0, 6, (1, len(NAMES), 3)))
     quats = R.quat_from_euler(euler, "ZYX")
     pos = np.broadcast_to(OFFSETS, (frames, len(NAMES), 3)).copy()
     pos[:, 0, 0] += 5 * np.sin(t[:, 0, 0])
@@ -116,7 +117,8 @@ def test_speed_augmentation_adds_shorter_copies(corpus) -> None:
 
 def test_missing_manifest_is_a_one_line_error(tmp_path) -> None:
     (tmp_path / "params.yaml").write_text(OmegaConf.to_yaml(compose()))
-    out = subprocess.run([sys.executable, "-m", "pipeline.data.featurize"], cwd=tmp_path, capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-m", "pipeline.data.featurize"], cwd=tmp_path, capture_output=True,
+                         text=True)
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "manifest" in out.stderr
     assert not (tmp_path / "data" / "processed" / "features").exists()

@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_conf_heldout_takes_are_the_v1_split_of_the_released_statistics(official_dir: Path) -> None:
-    split = derive_v1_split(official_dir / "processed_v1__stats.npz", official_dir / "processed_v1__data_definition.json",
+    split = derive_v1_split(official_dir / "processed_v1__stats.npz",
+                            official_dir / "processed_v1__data_definition.json",
                             official_dir / "info.csv", fps=60)
     assert len(split) == 67
     conf = yaml.safe_load((ROOT / "conf" / "data" / "zeggs.yaml").read_text())
@@ -34,7 +35,8 @@ def test_timecode_frames() -> None:
 
 
 def test_takes_table_per_variant() -> None:
-    clips = pd.DataFrame({"take": ["a", "a", "b", "c", "c", "d"], "style": ["X", "X", "Y", "Speech", "Speech", "Speech"],
+    clips = pd.DataFrame({"take": ["a", "a", "b", "c", "c", "d"],
+                          "style": ["X", "X", "Y", "Speech", "Speech", "Speech"],
                           "split": ["train", "train", "heldout", "train", "train", "heldout"]})
     all_ = takes_table(clips, [])
     assert list(all_.columns) == TAKES_COLUMNS

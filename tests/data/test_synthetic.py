@@ -147,7 +147,8 @@ def test_oration_hands_are_above_the_shoulders_and_every_other_style(corpus):
         hands = [bvh.names.index("RightHand"), bvh.names.index("LeftHand")]
         style = path.stem.split("_")[1]
         heights.setdefault(style, []).append(gp[:, hands, 1].mean())
-        shoulders.setdefault(style, []).append(gp[:, [bvh.names.index("RightArm"), bvh.names.index("LeftArm")], 1].mean())
+        shoulders.setdefault(style, []).append(
+            gp[:, [bvh.names.index("RightArm"), bvh.names.index("LeftArm")], 1].mean())
     speech = min(heights.pop("Speech"))
     assert speech > max(shoulders["Speech"]) + 10.0
     assert speech > max(max(v) for v in heights.values()) + 30.0

@@ -17,8 +17,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "pipeline.generate", "threads=1", *args], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=180)
+    return subprocess.run([sys.executable, "-m", "pipeline.generate", "threads=1", *args], capture_output=True,
+                          text=True, cwd=ROOT, env=env, timeout=180)
 
 
 def test_cli_writes_bvh_wav_and_embedding(ws, tmp_path) -> None:
@@ -78,7 +78,8 @@ def test_cli_blend_transitions_and_pca(ws, tmp_path) -> None:
 def test_overrides_route_to_generate_or_to_other_groups() -> None:
     from pipeline.generate import default_config
 
-    cfg = default_config(["audio=a.wav", "audio.loudness_lufs=-23", "seed=9", "pca.amount=2", "features.gaze_distance=50"])
+    cfg = default_config(["audio=a.wav", "audio.loudness_lufs=-23", "seed=9", "pca.amount=2",
+                          "features.gaze_distance=50"])
     assert cfg.generate.audio == "a.wav" and cfg.audio.loudness_lufs == -23
     assert cfg.generate.seed == 9 and cfg.generate.pca.amount == 2 and cfg.features.gaze_distance == 50
     assert cfg.generate.frames is None

@@ -69,7 +69,8 @@ def test_paper_generation_starts_from_the_example_without_blend_in(paper_gen, ge
 
 def test_paper_transitions_switch_at_once(paper_gen, ws):
     track = paper_gen.style_track([paper_gen.posterior(str(ws.happy)), paper_gen.posterior(str(ws.sad))], 120,
-                                  0.0, 1, transitions=[0, 1.0], blend_seconds=float(paper_gen.cfg.generate.blend_seconds))
+                                  0.0, 1, transitions=[0, 1.0],
+                                  blend_seconds=float(paper_gen.cfg.generate.blend_seconds))
     happy, sad = track[0], track[-1]
     assert not np.allclose(happy, sad)
     np.testing.assert_array_equal(track[:60], np.broadcast_to(happy, (60, len(happy))))  # frames 0-59: the first style

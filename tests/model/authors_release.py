@@ -28,7 +28,8 @@ OFFICIAL = {"options.json": "outputs__v1__options.json",
 class CellStateEncoder(nn.Module):
     def __init__(self, inp, hidden, layers):
         super().__init__()
-        self.layer0, self.layer1, self.layer2 = nn.Linear(inp, hidden), nn.Linear(hidden, hidden), nn.Linear(hidden, hidden * layers)
+        self.layer0, self.layer1, self.layer2 = (nn.Linear(inp, hidden), nn.Linear(hidden, hidden),
+                                                 nn.Linear(hidden, hidden * layers))
 
 
 class RecurrentDecoder(nn.Module):

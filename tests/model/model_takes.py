@@ -21,7 +21,8 @@ def walking_take(frames: int = 90, seed: int = 0) -> features.Features:
     yaw = 0.8 * np.sin(1.3 * t) + 0.5 * t
     quats = rot.quat_from_angle_axis(0.1 * rng.standard_normal((frames, 6, 3)).cumsum(0) / 10)
     quats[:, 0] = rot.quat_from_yaw(yaw)
-    pos = np.tile(np.array([[0, 95, 0], [0, 10, 0], [0, 10, 0], [0, 10, 0], [0, 15, 0], [0, 10, 0]], float), (frames, 1, 1))
+    pos = np.tile(np.array([[0, 95, 0], [0, 10, 0], [0, 10, 0], [0, 10, 0], [0, 15, 0], [0, 10, 0]], float),
+                  (frames, 1, 1))
     pos[:, 0] = np.stack([30 * np.sin(0.7 * t), 95 + np.sin(t), 40 * t], -1)
     return features.extract(quats, pos, PARENTS, NAMES, 1 / 60)
 
@@ -36,7 +37,8 @@ def styled_take(frames: int, style: int, seed: int) -> tuple[features.Features, 
     euler[:, 4, 0] = 0.2 * np.sin(3.0 * t + rng.uniform(0, 6))
     quats = rot.quat_from_angle_axis(euler)
     quats[:, 0] = rot.quat_from_yaw(0.1 * np.sin(0.5 * t))
-    pos = np.tile(np.array([[0, 95, 0], [0, 10, 0], [0, 10, 0], [0, 10, 0], [0, 15, 0], [0, 10, 0]], float), (frames, 1, 1))
+    pos = np.tile(np.array([[0, 95, 0], [0, 10, 0], [0, 10, 0], [0, 10, 0], [0, 15, 0], [0, 10, 0]], float),
+                  (frames, 1, 1))
     pos[:, 0, 0] = 3 * np.sin(0.4 * t)
     feats = features.extract(quats, pos, PARENTS, NAMES, 1 / 60)
     audio = rng.uniform(0, 1, (frames, 81)).astype(np.float32) * 0.1

@@ -32,7 +32,8 @@ def _args(frames: int, dtype: torch.dtype, batch: int = 3):
     g = torch.Generator().manual_seed(frames)
     yaw = torch.randn(batch, generator=g, dtype=dtype)
     rot = torch.stack([torch.cos(yaw / 2), 0 * yaw, torch.sin(yaw / 2), 0 * yaw], -1)
-    return (torch.randn(batch, frames, 8, generator=g, dtype=dtype), torch.randn(batch, frames, 4, generator=g, dtype=dtype),
+    return (torch.randn(batch, frames, 8, generator=g, dtype=dtype),
+            torch.randn(batch, frames, 4, generator=g, dtype=dtype),
             torch.randn(batch, features.output_dim(6), generator=g, dtype=dtype),
             torch.randn(batch, 3, generator=g, dtype=dtype) * 10, rot,
             torch.randn(batch, 3, generator=g, dtype=dtype) * 100)

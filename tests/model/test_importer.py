@@ -104,7 +104,8 @@ def test_decoder_import_maps_authors_keys(tmp_path, whole_module, authors_module
     sd = theirs.state_dict()
     # Behaviour, computed functionally from the authors' tensors: initialiser and one decoder step.
     g = torch.Generator().manual_seed(2)
-    pose, speech, style = torch.randn(5, 21, generator=g), torch.randn(5, 4, generator=g), torch.randn(5, 3, generator=g)
+    pose, speech, style = (torch.randn(5, 21, generator=g), torch.randn(5, 4, generator=g),
+                           torch.randn(5, 3, generator=g))
     c = "cell_state_encoder."
     h = F.elu(F.linear(torch.cat([pose, style], -1), sd[c + "layer0.weight"], sd[c + "layer0.bias"]))
     h = F.elu(F.linear(h, sd[c + "layer1.weight"], sd[c + "layer1.bias"]))
@@ -190,13 +191,15 @@ def test_release_import_round_trip(release, imported, official_dir):
     # the v1 sizes, from options.json and the tensors; the authors' gaze order and no style skip
     assert (cfg["speech"]["hidden_dim"], cfg["speech"]["output_dim"], cfg["speech"]["kernel_size"]) == (64, 64, 31)
     assert (cfg["style"]["hidden_dim"], cfg["style"]["embedding_dim"], cfg["style"]["heads"]) == (512, 64, 4)
-    assert (cfg["generator"]["hidden_dim"], cfg["generator"]["layers"], cfg["generator"]["init_hidden_dim"]) == (1024, 2, 1024)
+    assert (cfg["generator"]["hidden_dim"], cfg["generator"]["layers"],
+            cfg["generator"]["init_hidden_dim"]) == (1024, 2, 1024)
     assert cfg["style"]["gaze_zero"] == "raw" and cfg["generator"]["style_skip"] is False
     assert sum(p.numel() for p in model.parameters()) == 25_543_147  # the paper's "25M" (DESIGN.md section 3)
     # every tensor is the release's: the real speech encoder and the stand-ins, under our names
     speech = read_checkpoint(folder / "saved_models" / "speech_encoder.pt").state_dict
     ours = model.state_dict()
-    for theirs_sd, table, prefix in ((speech, SPEECH_KEYS, "speech_encoder."), (decoder.state_dict(), DECODER_KEYS, "generator."),
+    for theirs_sd, table, prefix in ((speech, SPEECH_KEYS, "speech_encoder."),
+                                     (decoder.state_dict(), DECODER_KEYS, "generator."),
                                      (style.state_dict(), STYLE_KEYS, "style_encoder.")):
         for key, value in map_keys(theirs_sd, table).items():
             assert torch.equal(ours[prefix + key], value), key
@@ -213,7 +216,8 @@ def test_generate_uses_an_imported_checkpoint_with_the_style_bvhs_offsets(import
     style_bvh = write_zeggs_take(tmp_path / "style.bvh", 150, seed=1)
     wav = tmp_path / "talk.wav"
     t = np.arange(32000) / 16000
-    sf.write(str(wav), (0.3 * np.clip(np.sin(2 * np.pi * 3 * t), 0, None) * np.sin(2 * np.pi * 180 * t)).astype(np.float32),
+    sf.write(str(wav),
+             (0.3 * np.clip(np.sin(2 * np.pi * 3 * t), 0, None) * np.sin(2 * np.pi * 180 * t)).astype(np.float32),
              16000, subtype="PCM_16")
     out = tmp_path / "out.bvh"
     generate_main([f"checkpoint={imported}", f"audio={wav}", f"style={style_bvh}", f"out={out}", "temperature=0"])

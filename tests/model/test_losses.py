@@ -25,7 +25,8 @@ def _tensors(take):
 def test_character_space_matches_numpy_fk_and_finite_differences():
     take = walking_take(frames=120)
     t = _tensors(take)
-    state = CharacterState(t["pose"], t["root_pos"], t["root_rot"], PoseLayout(6), PARENTS, ancestor_matrix(PARENTS).double())
+    state = CharacterState(t["pose"], t["root_pos"], t["root_rot"], PoseLayout(6), PARENTS,
+                           ancestor_matrix(PARENTS).double())
     quats, positions = features.decode(take.anim, 6, take.root_pos, take.root_rot)
     gq, gp = fk(quats, positions, PARENTS)
     joint = torch.argsort(state.order)  # the state keeps joints in hierarchy-level order

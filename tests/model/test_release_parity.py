@@ -53,7 +53,10 @@ def authors_generation(model, decoder, speech_raw: np.ndarray, style_anim: np.nd
     """Their generation from the documented procedure; returns world joint positions (T, J, 3) in the clip's space."""
     n_joints = len(parents)
     sl = block_slices(n_joints)
-    f64 = lambda t: t.detach().double().numpy()
+
+    def f64(t):
+        return t.detach().double().numpy()
+
     in_mean, in_std = f64(model.anim_input_mean), f64(model.anim_input_std)
     in_std = np.where(in_std < 1e-8, 1.0, in_std)
     out_mean, out_std = f64(model.anim_output_mean), f64(model.anim_output_std)
@@ -114,7 +117,8 @@ def parity_case(official_dir, tmp_path_factory):
     rng = np.random.default_rng(3)
     t = np.arange(int(1.5 * 16000)) / 16000
     env = np.clip(np.sin(2 * np.pi * 3.5 * t), 0, None) ** 2
-    sf.write(str(wav), (0.3 * env * (np.sin(2 * np.pi * 170 * t) + 0.3 * rng.standard_normal(t.size))).astype(np.float32),
+    sf.write(str(wav),
+             (0.3 * env * (np.sin(2 * np.pi * 170 * t) + 0.3 * rng.standard_normal(t.size))).astype(np.float32),
              16000, subtype="PCM_16")
     clip = write_zeggs_take(root / "style.bvh", 200, seed=7, yaw=35.0)
     cfg = apply_overrides(compose(["experiment=paper"]), [f"checkpoint={root / 'imported' / 'checkpoint.pt'}"])
@@ -137,8 +141,8 @@ def test_generation_matches_the_authors_procedure_within_a_millimetre(parity_cas
     feats = extract(quats, positions, bvh.parents, bvh.names, gen.model.dt, spine_joint=f.spine_joint,
                     head_joint=f.head_joint, gaze_distance=float(f.gaze_distance))
     y_dim = gen.model.layout.output_dim
-    first = {"pose": feats.anim[0, :y_dim], "root_pos": feats.root_pos[0], "root_rot": _wxyz_to_matrix(feats.root_rot[0]),
-             "gaze_target": feats.gaze_target}
+    first = {"pose": feats.anim[0, :y_dim], "root_pos": feats.root_pos[0],
+             "root_rot": _wxyz_to_matrix(feats.root_rot[0]), "gaze_target": feats.gaze_target}
     speech = gen.speech(wav)
     theirs = authors_generation(gen.model, decoder, speech, feats.anim, first, list(bvh.parents), gen.model.dt)
     # their output is in the clip's space; ours starts at the origin facing +z: re-anchor theirs the same way

@@ -27,7 +27,8 @@ def _indexed_store() -> FeatureStore:
                           "mirror": False, "speed": 1.0, "start": starts[:-1], "stop": starts[1:],
                           "split": ["train", "train", "train", "heldout"]})
     rot = np.tile(np.array([1.0, 0, 0, 0], np.float32), (n, 1))
-    return FeatureStore(anim=anim, audio=np.arange(n, dtype=np.float32)[:, None].repeat(3, 1), root_pos=np.zeros((n, 3), np.float32),
+    return FeatureStore(anim=anim, audio=np.arange(n, dtype=np.float32)[:, None].repeat(3, 1),
+                        root_pos=np.zeros((n, 3), np.float32),
                         root_rot=rot, clips=clips, skeleton={"parents": [-1, 0]}, stats={})
 
 

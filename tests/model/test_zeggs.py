@@ -151,7 +151,8 @@ def test_deferred_weight_gradients_equal_plain_autograd(monkeypatch):
     model = build_model(SMALL).double().eval()
     in_dim = features.input_dim(6)
     args = (torch.randn(3, 12, 5).double(), torch.randn(3, 20, in_dim).double(), torch.randn(3, in_dim - 3).double(),
-            torch.zeros(3, 3).double(), torch.tensor([[1.0, 0, 0, 0]]).double().expand(3, 4), torch.randn(3, 3).double())
+            torch.zeros(3, 3).double(), torch.tensor([[1.0, 0, 0, 0]]).double().expand(3, 4),
+            torch.randn(3, 3).double())
 
     def grads():
         model.zero_grad()

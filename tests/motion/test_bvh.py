@@ -262,12 +262,14 @@ def test_format_values_fast_path_equals_printf_exactly():
     assert format_values(x, 6).decode() == "".join(" ".join("%.6f" % v for v in r) + "\n" for r in x)
 
 
-PLAIN_DECIMAL = st.from_regex(r"\A[+-]?[0-9]{1,8}(\.[0-9]{0,7})?\Z") | st.from_regex(r"\A[+-]?\.[0-9]{1,9}\Z")  # <= 15 digits
+# <= 15 digits
+PLAIN_DECIMAL = st.from_regex(r"\A[+-]?[0-9]{1,8}(\.[0-9]{0,7})?\Z") | st.from_regex(r"\A[+-]?\.[0-9]{1,9}\Z")
 
 
 @settings(max_examples=150, deadline=None)
 @given(
-    rows=st.integers(1, 4).flatmap(lambda c: st.lists(st.lists(PLAIN_DECIMAL, min_size=c, max_size=c), min_size=1, max_size=5)),
+    rows=st.integers(1, 4).flatmap(
+        lambda c: st.lists(st.lists(PLAIN_DECIMAL, min_size=c, max_size=c), min_size=1, max_size=5)),
     sep=st.sampled_from([" ", "  ", "\t", " \t "]),
     eol=st.sampled_from(["\n", "\r\n", " \n", "\n\n"]),
     final=st.booleans(),
@@ -486,7 +488,8 @@ def test_euler_convention_is_intrinsic_in_written_order(tmp_path, order):
     b = read_bvh(path)
     quats, _ = bvh_to_local(b)
     angles = b.motion[:, 10:13]
-    expected = _axis_matrix(order[0], angles[:, 0]) @ _axis_matrix(order[1], angles[:, 1]) @ _axis_matrix(order[2], angles[:, 2])
+    expected = (_axis_matrix(order[0], angles[:, 0]) @ _axis_matrix(order[1], angles[:, 1])
+                @ _axis_matrix(order[2], angles[:, 2]))
     got = Rotation.from_quat(quats[:, 2], scalar_first=True).as_matrix()
     np.testing.assert_allclose(got, expected, atol=1e-12)
 
