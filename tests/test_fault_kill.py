@@ -26,7 +26,9 @@ pytestmark = pytest.mark.slow
 REDUCED = ["data.styles=[Happy,Neutral,Sad,Speech]", "synth.take_seconds=[6.0,7.0]", "generate.label_window=256",
            "train.iters=12", "train.checkpoint_every=4", "train.eval.batches=1", "train.log_every=4",
            "evaluate.previews.heldout=1", "evaluate.previews.unseen=0", "evaluate.previews.seconds=1.0",
-           "generate.stage.seeds=1", "features.workers=1", "evaluate.figures.pc_demo_seconds=2.0"]
+           "generate.stage.seeds=1", "features.workers=1", "evaluate.figures.pc_demo_seconds=2.0",
+           # the real-speech examples must be styles of the reduced corpus
+           "evaluate.real_speech.styles=[Neutral,Happy]", "evaluate.real_speech.seeds=1"]
 SEED = 16  # draws the moment each stage is killed
 POLL_S = 0.05
 
