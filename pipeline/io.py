@@ -119,6 +119,17 @@ def _umask() -> int:
     return mask
 
 
+def _private_folder(path: Path) -> Path:
+    """A fresh temporary folder beside `path` (after the raw-data guard and a sweep of killed writers' ones)."""
+    check_writable(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _sweep_stale(path)
+        return Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), dir=path.parent))
+    except OSError as err:
+        raise (write_error(err, path) or err) from None
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it to `path` only if the block succeeds.
@@ -128,13 +139,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     so that an output is byte-identical from run to run.
     """
     path = Path(path)
-    check_writable(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _sweep_stale(path)
-        tmp_dir = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), dir=path.parent))
-    except OSError as err:
-        raise (write_error(err, path) or err) from None
+    tmp_dir = _private_folder(path)
     tmp_path = tmp_dir / path.name
     try:
         yield tmp_path
@@ -155,13 +160,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 def atomic_dir(path: str | Path) -> Iterator[Path]:
     """Yield a fresh temporary folder beside `path`; it replaces `path` only if the block succeeds."""
     path = Path(path)
-    check_writable(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _sweep_stale(path)
-        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path), dir=path.parent))
-    except OSError as err:
-        raise (write_error(err, path) or err) from None
+    tmp = _private_folder(path)
     try:
         yield tmp
         # mkdtemp creates 0700 folders; outputs get the usual permissions under the user's umask.
