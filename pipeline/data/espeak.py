@@ -29,7 +29,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from pipeline.data.speech_synth import SpeechEvents
+from pipeline.data.speech_synth import SpeechEvents, pauses_between
 from pipeline.errors import UserError
 
 WORDS_DIR = Path(__file__).resolve().parents[1] / "assets" / "words"
@@ -148,9 +148,7 @@ def utterance_events(words: Sequence[Sequence[tuple[str, float, float]]], durati
             rows.append((on, end - on, phones[k][1] - on, names[k].startswith("'"), w, len(phrases) - 1))
     cols = list(zip(*rows)) if rows else [[] for _ in range(6)]
     ph = np.asarray(phrases, dtype=np.float64).reshape(-1, 2)
-    gaps_start = np.concatenate([[0.0], ph[:, 1]])
-    gaps_end = np.concatenate([ph[:, 0], [duration]])
-    pauses = np.stack([gaps_start, gaps_end - gaps_start], axis=1)
+    pauses = pauses_between(ph, duration)
     word_idx = np.asarray(cols[4], dtype=np.int64)
     # Renumber words 0.. in order (words without a vowel were skipped).
     word_idx = np.unique(word_idx, return_inverse=True)[1] if word_idx.size else word_idx

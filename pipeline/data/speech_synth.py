@@ -60,6 +60,14 @@ def _uniform(rng: np.random.Generator, bounds: Any) -> float:
     return float(rng.uniform(lo, hi))
 
 
+def pauses_between(phrases: Any, duration: float) -> np.ndarray:
+    """Silences (start, length) before the first phrase, between phrases and after the last one."""
+    ph = np.asarray(phrases, dtype=np.float64).reshape(-1, 2)
+    gaps_start = np.concatenate([[0.0], ph[:, 1]])
+    gaps_end = np.concatenate([ph[:, 0], [duration]])
+    return np.stack([gaps_start, gaps_end - gaps_start], axis=1)
+
+
 def plan_speech(duration: float, rng: np.random.Generator, cfg: Mapping[str, Any]) -> SpeechEvents:
     """Draw phrases, words and syllables that fill `duration` seconds, with a pause at either end."""
     n_vowels = len(cfg["vowels"])
@@ -96,10 +104,7 @@ def plan_speech(duration: float, rng: np.random.Generator, cfg: Mapping[str, Any
         t = phrases[-1][1] + _uniform(rng, cfg["pause_s"])
     cols = list(zip(*rows)) if rows else [[] for _ in range(7)]
     ph = np.asarray(phrases, dtype=np.float64).reshape(-1, 2)
-    # Silences: before the first phrase, between phrases, after the last one.
-    gaps_start = np.concatenate([[0.0], ph[:, 1]])
-    gaps_end = np.concatenate([ph[:, 0], [duration]])
-    pauses = np.stack([gaps_start, gaps_end - gaps_start], axis=1)
+    pauses = pauses_between(ph, duration)
     return SpeechEvents(
         duration=float(duration),
         onset=np.asarray(cols[0], dtype=np.float64),
