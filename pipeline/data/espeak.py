@@ -29,7 +29,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from pipeline.data.speech_synth import SpeechEvents, pauses_between
+from pipeline.data.speech_synth import SpeechEvents, events_from_rows
 from pipeline.errors import UserError
 
 WORDS_DIR = Path(__file__).resolve().parents[1] / "assets" / "words"
@@ -146,24 +146,10 @@ def utterance_events(words: Sequence[Sequence[tuple[str, float, float]]], durati
         ends = onsets[1:] + [word_end]
         for k, on, end in zip(nuclei, onsets, ends):
             rows.append((on, end - on, phones[k][1] - on, names[k].startswith("'"), w, len(phrases) - 1))
-    cols = list(zip(*rows)) if rows else [[] for _ in range(6)]
-    ph = np.asarray(phrases, dtype=np.float64).reshape(-1, 2)
-    pauses = pauses_between(ph, duration)
-    word_idx = np.asarray(cols[4], dtype=np.int64)
-    # Renumber words 0.. in order (words without a vowel were skipped).
-    word_idx = np.unique(word_idx, return_inverse=True)[1] if word_idx.size else word_idx
-    return SpeechEvents(
-        duration=float(duration),
-        onset=np.asarray(cols[0], dtype=np.float64),
-        length=np.asarray(cols[1], dtype=np.float64),
-        consonant=np.asarray(cols[2], dtype=np.float64),
-        stress=np.asarray(cols[3], dtype=bool),
-        word=word_idx.astype(np.int64),
-        phrase=np.asarray(cols[5], dtype=np.int64),
-        vowel=np.zeros(len(rows), dtype=np.int64),
-        phrases=ph,
-        pauses=pauses[pauses[:, 1] > 0],
-    )
+    # Renumber words 0.. in order (words without a vowel were skipped); espeak marks no vowel classes.
+    words = np.asarray([r[4] for r in rows], dtype=np.int64)
+    words = np.unique(words, return_inverse=True)[1] if words.size else words
+    return events_from_rows([(*r[:4], int(w), r[5], 0) for r, w in zip(rows, words)], phrases, duration)
 
 
 # ------------------------------------------------------------------------------------------ text and voice

@@ -10,7 +10,7 @@ numpy Generator passed in, so one seed gives one waveform.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from scipy import signal
@@ -68,6 +68,25 @@ def pauses_between(phrases: Any, duration: float) -> np.ndarray:
     return np.stack([gaps_start, gaps_end - gaps_start], axis=1)
 
 
+def events_from_rows(rows: Sequence[tuple], phrases: Any, duration: float) -> SpeechEvents:
+    """SpeechEvents from syllable rows (onset, length, consonant, stress, word, phrase, vowel) and phrase spans."""
+    cols = list(zip(*rows)) if rows else [[] for _ in range(7)]
+    ph = np.asarray(phrases, dtype=np.float64).reshape(-1, 2)
+    pauses = pauses_between(ph, duration)
+    return SpeechEvents(
+        duration=float(duration),
+        onset=np.asarray(cols[0], dtype=np.float64),
+        length=np.asarray(cols[1], dtype=np.float64),
+        consonant=np.asarray(cols[2], dtype=np.float64),
+        stress=np.asarray(cols[3], dtype=bool),
+        word=np.asarray(cols[4], dtype=np.int64),
+        phrase=np.asarray(cols[5], dtype=np.int64),
+        vowel=np.asarray(cols[6], dtype=np.int64),
+        phrases=ph,
+        pauses=pauses[pauses[:, 1] > 0],
+    )
+
+
 def plan_speech(duration: float, rng: np.random.Generator, cfg: Mapping[str, Any]) -> SpeechEvents:
     """Draw phrases, words and syllables that fill `duration` seconds, with a pause at either end."""
     n_vowels = len(cfg["vowels"])
@@ -102,21 +121,7 @@ def plan_speech(duration: float, rng: np.random.Generator, cfg: Mapping[str, Any
         rows.extend(phrase_rows)
         phrases.append((start, phrase_rows[-1][0] + phrase_rows[-1][1]))
         t = phrases[-1][1] + _uniform(rng, cfg["pause_s"])
-    cols = list(zip(*rows)) if rows else [[] for _ in range(7)]
-    ph = np.asarray(phrases, dtype=np.float64).reshape(-1, 2)
-    pauses = pauses_between(ph, duration)
-    return SpeechEvents(
-        duration=float(duration),
-        onset=np.asarray(cols[0], dtype=np.float64),
-        length=np.asarray(cols[1], dtype=np.float64),
-        consonant=np.asarray(cols[2], dtype=np.float64),
-        stress=np.asarray(cols[3], dtype=bool),
-        word=np.asarray(cols[4], dtype=np.int64),
-        phrase=np.asarray(cols[5], dtype=np.int64),
-        vowel=np.asarray(cols[6], dtype=np.int64),
-        phrases=ph,
-        pauses=pauses[pauses[:, 1] > 0],
-    )
+    return events_from_rows(rows, phrases, duration)
 
 
 def glottal_source(f0: np.ndarray, sr: int, open_quotient: float = 0.4, closing_quotient: float = 0.16) -> np.ndarray:
