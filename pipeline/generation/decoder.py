@@ -49,6 +49,21 @@ def encode_speech_range(model: ZeroEGGS, audio: torch.Tensor, start: int, stop: 
 PRECISIONS = ("fp32", "bf16", "int8")
 
 
+def _has_vnni() -> bool:
+    """Whether the CPU multiplies u8 x s8 with 32-bit accumulation (AVX-512 VNNI, AVX-VNNI or AMX)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line for line in f if line.startswith("flags")), "").split()
+    except OSError:
+        return False
+    return any(flag in flags for flag in ("avx512_vnni", "avx_vnni", "amx_int8"))
+
+
+# Without VNNI, fbgemm's int8 kernels add pairs of u8 x s8 products in int16 (vpmaddubsw), which saturates for
+# 8-bit activations against full-range weights; 7-bit activations (reduce_range) keep every pair sum in range.
+REDUCE_RANGE = not _has_vnni()
+
+
 class _Linear:
     """y = x W^T + b with W stored in fp32, bf16 or int8 (per-channel scales, fbgemm dynamic linear)."""
 
@@ -71,7 +86,7 @@ class _Linear:
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Apply to (N, K) fp32 input; fp32 output."""
         if self.precision == "int8":
-            return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, False)
+            return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, REDUCE_RANGE)
         if self.precision == "fp32":
             return torch.addmm(self.bias, x, self.weight.T)
         return F.linear(x.to(torch.bfloat16), self.weight).float() + self.bias

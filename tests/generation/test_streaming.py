@@ -36,11 +36,16 @@ def run_stream(sg, x, chunk, on_push=None):
 
 
 def assert_same(streamed, offline):
-    """Equal to 1e-5 (relative to the value beyond 1: float32 rounding of matmuls over different row counts)."""
+    """Equal to 1e-5 (relative to the value beyond 1: float32 rounding of matmuls over different row counts).
+
+    The root position is a running sum of per-frame velocities (and world positions hang from it), so their
+    rounding difference grows like a random walk: their tolerance grows with the square root of the length
+    in seconds (1e-5 at 1 s, 7.7e-5 at 60 s)."""
     for f in FIELDS:
         ref = getattr(offline, f)
         assert streamed[f].shape == ref.shape, f
-        np.testing.assert_allclose(streamed[f], ref, rtol=1e-5, atol=1e-5, err_msg=f)
+        tol = 1e-5 * max(1.0, np.sqrt(len(ref) / 60.0)) if f in ("root_pos", "positions") else 1e-5
+        np.testing.assert_allclose(streamed[f], ref, rtol=1e-5, atol=tol, err_msg=f)
 
 
 @pytest.mark.parametrize("chunk_ms,int16", [(10, True), (20, False), (45, True), (250, False), (1000, True)])
