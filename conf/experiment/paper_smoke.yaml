@@ -2,7 +2,7 @@
 # The paper experiment (conf/experiment/paper.yaml: data=zeggs, the paper's model, loss and generation) at
 # CPU-test scale: the same code paths, a few iterations on small batches and windows. It runs on the replica
 #   python -m pipeline.data.replica data/raw/zeggs && dvc exp run -S experiment=paper_smoke
-# in a few minutes (tests/test_realdata_e2e.py).
+# in a few minutes (tests/stages/test_realdata_e2e.py).
 defaults:
   - paper
   - _self_

@@ -2,7 +2,7 @@
 
 Mutates the targets' seed files round robin for N minutes (a seeded RNG, so a run can be repeated) and
 writes every input that breaks a reader's contract to OUT/<target>/<sha1>.<suffix>, with the finding
-beside it (.txt); tests/test_fuzz.py replays that folder. Prints one `key=value` summary line per target.
+beside it (.txt); tests/fuzz/test_fuzz.py replays that folder. Prints one `key=value` summary line per target.
 """
 from __future__ import annotations
 

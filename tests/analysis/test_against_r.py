@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import LEVELS, PARAMETRIC, R_DIR, assert_abs, assert_rel, cell_mean_frame, read_reference
+from tests.analysis.conftest import LEVELS, PARAMETRIC, R_DIR, assert_abs, assert_rel, cell_mean_frame, read_reference
 
 from analysis.anova import rm_anova
 from analysis.art import aligned_ranks, art_anova, art_contrasts

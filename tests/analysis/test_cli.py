@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import R_DIR, assert_abs, assert_rel, read_reference
+from tests.analysis.conftest import R_DIR, assert_abs, assert_rel, read_reference
 
 from analysis.__main__ import main
 

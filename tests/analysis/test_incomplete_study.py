@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
-from conftest import R_DIR, assert_abs, assert_rel, read_reference
+from tests.analysis.conftest import R_DIR, assert_abs, assert_rel, read_reference
 
 from analysis.__main__ import main
 

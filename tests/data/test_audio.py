@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 from pipeline import audio
 from pipeline.errors import UserError
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CFG = OmegaConf.load(ROOT / "conf" / "audio" / "zeggs.yaml")
 SR = int(CFG.sample_rate)
 NEPER = np.log(10.0) / 20.0  # the mel feature is the [0, 1] normalised dB value times ln(10)/20

@@ -114,7 +114,7 @@ def test_data_stages_leave_the_users_folder_byte_identical(zipped: Path, tmp_pat
     write_params(tmp_path / "params.yaml", [f"data={data}", "features.workers=1"])
     before = _checksums(raw)
     # the fast variant stops after ingest (the features stage, like every later one, only reads the takes; the
-    # slow variant and tests/test_realdata_e2e.py run it and the rest of the pipeline)
+    # slow variant and tests/stages/test_realdata_e2e.py run it and the rest of the pipeline)
     stages = ["pipeline.data.split_zip", "pipeline.data.ingest"] if data == "zeggs" else [
         "pipeline.data.ingest", "pipeline.data.featurize"]
     for module in stages:

@@ -46,13 +46,9 @@ def test_takes_table_per_variant() -> None:
 
 
 def test_each_model_folder_lists_the_takes_it_used(tmp_path: Path) -> None:
-    import sys
-
-    sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "tests" / "model")]
-    from model_takes import make_features_dir
-    from test_train import FAST
-
     from pipeline.train import train
+    from tests.model.model_takes import make_features_dir
+    from tests.model.test_train import FAST
 
     features = make_features_dir(tmp_path / "features", frames=200)
     clips = pd.read_csv(features / "clips.csv")

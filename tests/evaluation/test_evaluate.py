@@ -26,7 +26,7 @@ from pipeline.motion import rotations as rot
 from pipeline.motion.bvh import bvh_to_local, local_to_bvh, read_bvh, write_bvh
 from pipeline.motion.features import extract
 
-LJSPEECH = Path(__file__).resolve().parents[1] / "pipeline" / "assets" / "ljspeech"
+LJSPEECH = Path(__file__).resolve().parents[2] / "pipeline" / "assets" / "ljspeech"
 FPS = 60.0
 SR = 16000
 SECONDS = 3.0

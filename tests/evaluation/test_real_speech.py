@@ -12,7 +12,7 @@ from pipeline import metrics as M
 from pipeline.errors import UserError
 from pipeline.evaluation import real_speech as RS
 
-LJSPEECH = Path(__file__).resolve().parents[1] / "pipeline" / "assets" / "ljspeech"
+LJSPEECH = Path(__file__).resolve().parents[2] / "pipeline" / "assets" / "ljspeech"
 
 
 def test_shifted_baseline_is_the_mean_over_every_circular_shift() -> None:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from pipeline.fuzz.targets import TARGETS, Finding, make_input, run_case, warm
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 REGRESSIONS = ROOT / "tests" / "fuzz_regressions"
 # seconds one read may take in the tests (the deadline of the hypothesis profile bounds the whole case)
 TIME_BOUND_S = 20.0

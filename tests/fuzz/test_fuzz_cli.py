@@ -16,7 +16,7 @@ from pipeline.errors import UserError
 from pipeline.fuzz.targets import _checkpoint_seeds, _style_seeds
 from pipeline.generation.checkpoint import load_checkpoint
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 ZERO_HZ_WAV = ROOT / "tests" / "fuzz_regressions" / "audio_wav" / "2f94a144a6fbffe8.wav"
 
 

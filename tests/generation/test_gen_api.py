@@ -13,7 +13,7 @@ from pipeline.errors import UserError
 from pipeline.generation.style import encode_examples, load_labels
 from pipeline.motion import bvh as bvh_mod
 
-from conftest import NAMES
+from tests.generation.conftest import NAMES
 
 
 def _digest(folder: Path) -> dict[str, str]:
@@ -156,7 +156,7 @@ def test_frame_range_selects_the_example_frames(gen, ws) -> None:
 def test_long_audio_in_small_chunks_equals_one_chunk(ws, tmp_path) -> None:
     from pipeline.generate import Generator, default_config
 
-    from conftest import write_speech
+    from tests.generation.conftest import write_speech
 
     long = write_speech(tmp_path / "long.wav", 12.0, 3)
     small = Generator(cfg=default_config([f"checkpoint={ws.checkpoint}", "chunk_frames=50"]))
@@ -198,7 +198,7 @@ def test_bad_audio_and_checkpoint_are_user_errors(gen, ws, tmp_path) -> None:
 def test_checkpoint_as_train_writes_it_gives_the_same_take(gen, ws, tmp_path) -> None:
     from pipeline.generate import Generator, default_config
 
-    from conftest import save_checkpoint
+    from tests.generation.conftest import save_checkpoint
 
     path = save_checkpoint(tmp_path / "m" / "checkpoint.pt", ws.model, layout="train")
     other = Generator(cfg=default_config([f"checkpoint={path.parent}"]))  # a folder means its checkpoint.pt

@@ -90,7 +90,7 @@ def test_overrides_route_to_generate_or_to_other_groups() -> None:
 @pytest.mark.slow
 def test_minutes_of_audio_in_bounded_memory(ws, tmp_path) -> None:
     """Five minutes of speech (18,000 frames) through the CLI in a child process, peak RSS well under 2 GB."""
-    from conftest import write_speech
+    from tests.generation.conftest import write_speech
 
     wav = write_speech(tmp_path / "long.wav", 300.0, 1)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}

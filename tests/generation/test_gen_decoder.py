@@ -7,7 +7,7 @@ import torch
 from pipeline.generation.decoder import FusedDecoder, encode_speech_range
 from pipeline.model.zeggs import build_model
 
-from conftest import TINY
+from tests.generation.conftest import TINY
 
 
 def _model(layers: int, joints: int = 6, style_skip: bool = False):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import END_SITES, NAMES, OFFSETS, PARENTS
+from tests.generation.conftest import END_SITES, NAMES, OFFSETS, PARENTS
 
 from pipeline.errors import UserError
 from pipeline.generate import Generator, default_config

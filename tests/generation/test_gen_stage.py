@@ -10,7 +10,7 @@ from pipeline.errors import UserError
 from pipeline.generation.stage import central_window, main, plan
 from pipeline.motion import bvh as bvh_mod
 
-from conftest import STYLES, write_speech, write_take
+from tests.generation.conftest import STYLES, write_speech, write_take
 
 TAKES = [("001_Happy_0", "Happy", "train"), ("002_Happy_1", "Happy", "heldout"), ("003_Happy_2", "Happy", "heldout"),
          ("004_Sad_1", "Sad", "heldout"), ("005_Speech_1", "Speech", "heldout"), ("006_Speech_2", "Speech", "train")]

@@ -11,7 +11,7 @@ from pipeline import audio as audio_mod
 from pipeline.errors import UserError
 from pipeline.generation.streaming import StreamingGenerator, file_gain, loudness_gain, stream_styles
 
-from conftest import write_speech
+from tests.generation.conftest import write_speech
 
 FIELDS = ("pose", "root_pos", "root_rot", "quats", "positions")
 SEED, TEMP = 7, 1.0

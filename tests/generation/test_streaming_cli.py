@@ -17,7 +17,7 @@ from pipeline.generate import main as generate_main
 from pipeline.generation import pose_packets as pk
 from pipeline.motion import bvh as bvh_mod
 
-from conftest import write_speech
+from tests.generation.conftest import write_speech
 
 ROOT = Path(__file__).resolve().parents[2]
 KEYS = ("frames", "chunk_ms", "lookahead_ms", "latency_ms_p50", "latency_ms_p90", "latency_ms_p99",

@@ -10,7 +10,7 @@ import torch
 from pipeline.model.zeggs import build_model
 from pipeline.motion import features
 
-from model_takes import SMALL
+from tests.model.model_takes import SMALL
 
 
 def _model(layers: int, skip: bool, dtype: torch.dtype) -> torch.nn.Module:

@@ -27,8 +27,8 @@ from pipeline.motion import bvh as bvh_mod
 from pipeline.model.speech_encoder import SpeechEncoder
 from pipeline.model.style_encoder import StyleEncoder
 
-from authors_release import (SPEECH_FILE, Decoder, Style, authors_names, official_json, save_whole, v1_stand_ins,
-                             write_release, write_zeggs_take)
+from tests.model.authors_release import (SPEECH_FILE, Decoder, Style, authors_names, official_json, save_whole,
+                                         v1_stand_ins, write_release, write_zeggs_take)
 
 
 

@@ -14,7 +14,7 @@ from pipeline.motion import features
 from pipeline.motion import rotations as R
 from pipeline.motion.kinematics import fk
 
-from model_takes import PARENTS, walking_take
+from tests.model.model_takes import PARENTS, walking_take
 
 
 def _tensors(take):

@@ -11,7 +11,7 @@ import pytest
 import soundfile as sf
 import torch
 import torch.nn.functional as F
-from authors_release import v1_stand_ins, write_release, write_zeggs_take
+from tests.model.authors_release import v1_stand_ins, write_release, write_zeggs_take
 from scipy.spatial.transform import Rotation
 
 from pipeline.config import compose

@@ -17,9 +17,8 @@ from omegaconf import OmegaConf
 from pipeline.config import ROOT, compose
 from pipeline.errors import UserError
 from pipeline.train import load_checkpoint, train
+from tests.model.model_takes import make_features_dir
 
-sys.path.insert(0, str(ROOT / "tests" / "model"))
-from model_takes import make_features_dir  # noqa: E402
 
 FAST = ["train.window=32", "train.style_min=48", "train.style_max=64", "train.batch_size=4", "train.threads=1",
         "train.progress=false", "train.eval.batches=1", "train.eval.batch_size=4", "train.log_every=2"]

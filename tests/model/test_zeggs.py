@@ -12,7 +12,7 @@ from pipeline.model.zeggs import ZeroEGGS, build_model, integrate_root
 from pipeline.motion import features
 from pipeline.motion.torch_rotations import quat_inv, quat_rotate
 
-from model_takes import SMALL, walking_take
+from tests.model.model_takes import SMALL, walking_take
 
 def test_root_integration_inverts_feature_velocities():
     take = walking_take()

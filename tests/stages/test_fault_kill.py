@@ -217,12 +217,9 @@ runpy.run_module("pipeline.train", run_name="__main__")
 
 
 def test_kill_while_writing_the_checkpoint_resumes_bit_identically(tmp_path):
-    sys.path.insert(0, str(ROOT / "tests"))
-    sys.path.insert(0, str(ROOT / "tests" / "model"))
-    from model_takes import make_features_dir
-    from test_train import _params_file, _run, _same_state
-
     from pipeline.train import load_checkpoint
+    from tests.model.model_takes import make_features_dir
+    from tests.model.test_train import _params_file, _run, _same_state
 
     features = make_features_dir(tmp_path / "features", frames=200)
     _params_file(features, tmp_path, "train.iters=12", "train.checkpoint_every=2")

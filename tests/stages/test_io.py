@@ -103,7 +103,7 @@ import numpy as np  # noqa: E402
 
 from pipeline.errors import UserError  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _enospc(*_args, **_kwargs):

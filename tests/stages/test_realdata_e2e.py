@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from pipeline.config import ROOT
-from tests.test_pipeline_e2e import fresh_clone
+from tests.stages.test_pipeline_e2e import fresh_clone
 
 pytestmark = pytest.mark.slow
 
