@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
-from analysis.errors import UserError, entry_point, write_error
+from analysis.errors import UserError, entry_point, staged_files
 from analysis.options import ADJUSTS, CORRECTIONS, INCOMPLETE, load_params_section, options_from_mapping
 from analysis.plots import boxplot, interaction
 from analysis.ratings import load_runs
@@ -36,15 +33,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def write_results(results: Results, runs: list, out: Path) -> list[str]:
     """Write every table and figure into a scratch folder, then move the files into `out`."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".analysis.", dir=out))
-    except OSError as err:
-        raise (write_error(err, out) or err) from None
-    try:
-        tables = {"descriptives.csv": results.descriptives, "normality.csv": results.normality,
-                  "anova.csv": results.anova, "posthoc.csv": results.posthoc, "selection.csv": results.selection,
-                  "excluded.csv": results.excluded, "table.csv": results.table}
+    tables = {"descriptives.csv": results.descriptives, "normality.csv": results.normality,
+              "anova.csv": results.anova, "posthoc.csv": results.posthoc, "selection.csv": results.selection,
+              "excluded.csv": results.excluded, "table.csv": results.table}
+    with staged_files(out, ".analysis.") as tmp:
         for name, df in tables.items():
             df.to_csv(tmp / name, index=False, float_format=FLOAT, lineterminator="\n")
         (tmp / "table.md").write_text(results.table_md)
@@ -52,16 +44,7 @@ def write_results(results: Results, runs: list, out: Path) -> list[str]:
         names = list(tables) + ["table.md", "boxplot.png"]
         if interaction(runs, tmp / "interaction.png"):
             names.append("interaction.png")
-        for name in names:
-            os.replace(tmp / name, out / name)
-        return names
-    except (OSError, RuntimeError) as err:
-        user = write_error(err, out)  # a full disk or a read-only folder: one line naming it
-        if user is None:
-            raise
-        raise user from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return names
 
 
 @entry_point

@@ -7,6 +7,6 @@ from __future__ import annotations
 
 from pipeline.cli import entry_point
 from pipeline.errors import UserError, reason
-from pipeline.io import atomic_dir, atomic_path, write_error
+from pipeline.io import atomic_dir, atomic_path, staged_files, write_error
 
-__all__ = ["UserError", "atomic_dir", "atomic_path", "entry_point", "reason", "write_error"]
+__all__ = ["UserError", "atomic_dir", "atomic_path", "entry_point", "reason", "staged_files", "write_error"]

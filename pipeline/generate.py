@@ -26,10 +26,9 @@ import logging
 import os
 import shutil
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import torch
@@ -41,6 +40,7 @@ from pipeline.errors import UserError
 from pipeline.generation.checkpoint import load_checkpoint
 from pipeline.generation.blend_in import blend_in
 from pipeline.generation.decoder import PRECISIONS, FusedDecoder
+from pipeline.io import staged_files
 from pipeline.generation.style import (LABELS_FILE, PCA, LabelTable, Posterior, StyleExample, blend,
                                        encode_examples, fit_pca, load_example, load_labels, read_motion,
                                        transition_schedule)
@@ -370,27 +370,13 @@ class Generator:
         paths = [out] if len(results) == 1 else [out.with_name(f"{out.stem}_{r.seed - results[0].seed}.bvh")
                                                  for r in results]
         with contextlib.ExitStack() as stack:
-            tmp = into if into is not None else stack.enter_context(staged(out.parent))
+            tmp = into if into is not None else stack.enter_context(staged_files(out.parent, ".generate."))
             for res, path in zip(results, paths):
                 bvh_mod.write_bvh(tmp / path.name, self.to_bvh(res), int(self.cfg.generate.precision_digits))
                 np.save(tmp / f"{path.stem}.npy", res.embedding)
                 if audio is not None:
                     write_wav_copy(audio, tmp / f"{path.stem}.wav")
         return paths
-
-
-@contextlib.contextmanager
-def staged(folder: str | Path) -> Iterator[Path]:
-    """A temporary folder inside `folder`; its files move into `folder` only if the block succeeds."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".generate.", suffix=".tmp", dir=folder))
-    try:
-        yield tmp
-        for item in sorted(tmp.iterdir()):
-            os.replace(item, folder / item.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def write_wav_copy(audio: str | Path, target: Path) -> None:

@@ -182,3 +182,30 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
             raise user from None
         raise
 
+
+
+@contextlib.contextmanager
+def staged_files(folder: str | Path, prefix: str = ".staged.") -> Iterator[Path]:
+    """A scratch folder inside `folder`; the files written there move into `folder` only if the block succeeds.
+
+    Unlike `atomic_dir`, the folder itself is kept: other files in it (earlier takes, other outputs) stay.
+    Each file is replaced by one rename, so a reader sees either the old file or the new one.
+    """
+    folder = Path(folder)
+    try:
+        check_writable(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=folder))
+    except OSError as err:
+        raise (write_error(err, folder) or err) from None
+    try:
+        yield tmp
+        for item in sorted(tmp.iterdir()):
+            os.replace(item, folder / item.name)
+    except (OSError, RuntimeError) as err:
+        user = write_error(err, folder)  # a full disk or a read-only folder: one line naming it
+        if user is None:
+            raise
+        raise user from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

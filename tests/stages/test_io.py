@@ -6,7 +6,7 @@ import stat
 
 import pytest
 
-from pipeline.io import atomic_dir, atomic_path
+from pipeline.io import atomic_dir, atomic_path, staged_files
 
 
 def test_atomic_path_renames_on_success_with_normal_mode(tmp_path) -> None:
@@ -46,6 +46,24 @@ def test_atomic_dir_replaces_only_on_success(tmp_path) -> None:
     os.umask(mask)
     assert stat.S_IMODE(target.stat().st_mode) == 0o777 & ~mask
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]
+
+
+def test_staged_files_move_in_only_on_success_and_keep_the_folders_other_files(tmp_path) -> None:
+    target = tmp_path / "folder"
+    target.mkdir()
+    (target / "other.txt").write_text("other")
+    (target / "take.bvh").write_text("old")
+    with pytest.raises(RuntimeError):
+        with staged_files(target) as tmp:
+            (tmp / "take.bvh").write_text("new")
+            raise RuntimeError("boom")
+    assert sorted(p.name for p in target.iterdir()) == ["other.txt", "take.bvh"]
+    assert (target / "take.bvh").read_text() == "old"
+    with staged_files(target) as tmp:
+        (tmp / "take.bvh").write_text("new")
+        (tmp / "take.npy").write_text("npy")
+    assert sorted(p.name for p in target.iterdir()) == ["other.txt", "take.bvh", "take.npy"]
+    assert (target / "take.bvh").read_text() == "new" and (target / "other.txt").read_text() == "other"
 
 
 def test_writes_inside_a_protected_folder_are_refused(tmp_path) -> None:
@@ -132,6 +150,17 @@ def test_atomic_dir_write_failure_is_a_user_error_and_keeps_the_old_folder(tmp_p
             _enospc()
     assert [p.name for p in target.iterdir()] == ["old.txt"] and (target / "old.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]
+
+
+def test_staged_files_write_failure_is_a_user_error_and_keeps_the_old_file(tmp_path) -> None:
+    target = tmp_path / "folder"
+    target.mkdir()
+    (target / "take.bvh").write_text("old")
+    with pytest.raises(UserError, match="No space left on device"):
+        with staged_files(target) as tmp:
+            (tmp / "take.bvh").write_text("partial")
+            _enospc()
+    assert [p.name for p in target.iterdir()] == ["take.bvh"] and (target / "take.bvh").read_text() == "old"
 
 
 def test_torch_write_failure_is_a_user_error(tmp_path) -> None:
@@ -268,7 +297,7 @@ def test_a_killed_writers_temporaries_are_swept_by_the_next_write(tmp_path) -> N
     folder = tmp_path / "folder"
     code = textwrap.dedent(f"""
         import os, signal
-        from pipeline.io import atomic_dir, atomic_path
+        from pipeline.io import atomic_dir, atomic_path, staged_files
         with atomic_dir({str(folder)!r}) as d:
             (d / "half").write_text("x")
             with atomic_path({str(target)!r}) as tmp:
