@@ -657,33 +657,6 @@ def _rotation_layout(channels: list[list[str]]) -> list[tuple[str, list[int]]]:
     return out
 
 
-def euler_to_quat(angles: np.ndarray, order: str) -> np.ndarray:
-    """(..., k) degrees about the axes of `order` (1-3 of X/Y/Z, intrinsic, as written) -> (..., 4) w-first.
-
-    Same result as scipy `Rotation.from_euler(order, angles, degrees=True)`, built as a product of
-    elementary quaternions: about 10x faster than scipy 1.17's from_euler, which dominated reading takes.
-    """
-    angles = np.asarray(angles, dtype=np.float64)
-    order = order.upper()
-    half = np.radians(angles) * 0.5
-    c, s = np.cos(half), np.sin(half)
-    out = np.zeros(angles.shape[:-1] + (4,))
-    out[..., 0] = c[..., 0]
-    out[..., 1 + "XYZ".index(order[0])] = s[..., 0]
-    w, x, y, z = (out[..., i] for i in range(4))
-    for k in range(1, len(order)):
-        ck, sk = c[..., k], s[..., k]
-        # q * (cos + sin * axis), expanded for the one non-zero imaginary part
-        if order[k] == "X":
-            w, x, y, z = w * ck - x * sk, x * ck + w * sk, y * ck + z * sk, z * ck - y * sk
-        elif order[k] == "Y":
-            w, x, y, z = w * ck - y * sk, x * ck - z * sk, y * ck + w * sk, z * ck + x * sk
-        else:
-            w, x, y, z = w * ck - z * sk, x * ck + y * sk, y * ck - x * sk, z * ck + w * sk
-    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = w, x, y, z
-    return out
-
-
 def _euler_to_quats(bvh: BVH) -> np.ndarray:
     """(F, J, 4) w-first local rotations from the rotation channels, one scipy call per Euler order."""
     F, J = bvh.n_frames, len(bvh.names)
@@ -697,7 +670,7 @@ def _euler_to_quats(bvh: BVH) -> np.ndarray:
     for order, joints in groups.items():
         cols = np.array([layout[j][1] for j in joints])  # (Jg, k)
         angles = bvh.motion[:, cols]  # (F, Jg, k)
-        quats[:, joints] = euler_to_quat(angles, order)
+        quats[:, joints] = rot.quat_from_euler(angles, order)
     return quats
 
 

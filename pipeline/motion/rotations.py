@@ -1,8 +1,10 @@
 """Rotations in numpy: w-first unit quaternions, Euler angles, 2-axis (6D) matrices and scaled angle-axis.
 
-Euler conversions go through `scipy.spatial.transform.Rotation` (well tested, every axis order); the small
-quaternion algebra is written out here because it runs on (frames, joints, 4) arrays in hot paths, where
-building scipy objects per call would cost more than the arithmetic.
+Euler angles to quaternions is a product of elementary quaternions (checked against scipy's `from_euler` in
+tests/motion/test_rotations.py); quaternions to Euler angles go through `scipy.spatial.transform.Rotation`
+(every axis order and its gimbal-lock handling). The small quaternion algebra is written out here because it
+runs on (frames, joints, 4) arrays in hot paths, where building scipy objects per call would cost more than
+the arithmetic.
 """
 from __future__ import annotations
 
@@ -57,12 +59,31 @@ def quat_unroll(q: np.ndarray, axis: int = 0) -> np.ndarray:
     return np.moveaxis(q, 0, axis)
 
 
-def quat_from_euler(angles_deg: np.ndarray, order: str) -> np.ndarray:
-    """Quaternions from intrinsic Euler angles in degrees, listed in `order` (e.g. "ZYX": R = Rz Ry Rx)."""
-    angles_deg = np.asarray(angles_deg, dtype=np.float64)
-    flat = angles_deg.reshape(-1, 3)
-    q = Rotation.from_euler(order.upper(), flat, degrees=True).as_quat(scalar_first=True)
-    return q.reshape(angles_deg.shape[:-1] + (4,))
+def quat_from_euler(angles: np.ndarray, order: str) -> np.ndarray:
+    """(..., k) degrees about the axes of `order` (1-3 of X/Y/Z, intrinsic, as written) -> (..., 4) w-first.
+
+    Same result as scipy `Rotation.from_euler(order, angles, degrees=True)`, built as a product of
+    elementary quaternions: about 10x faster than scipy 1.17's from_euler, which dominated reading takes.
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    order = order.upper()
+    half = np.radians(angles) * 0.5
+    c, s = np.cos(half), np.sin(half)
+    out = np.zeros(angles.shape[:-1] + (4,))
+    out[..., 0] = c[..., 0]
+    out[..., 1 + "XYZ".index(order[0])] = s[..., 0]
+    w, x, y, z = (out[..., i] for i in range(4))
+    for k in range(1, len(order)):
+        ck, sk = c[..., k], s[..., k]
+        # q * (cos + sin * axis), expanded for the one non-zero imaginary part
+        if order[k] == "X":
+            w, x, y, z = w * ck - x * sk, x * ck + w * sk, y * ck + z * sk, z * ck - y * sk
+        elif order[k] == "Y":
+            w, x, y, z = w * ck - y * sk, x * ck - z * sk, y * ck + w * sk, z * ck + x * sk
+        else:
+            w, x, y, z = w * ck - z * sk, x * ck + y * sk, y * ck - x * sk, z * ck + w * sk
+    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = w, x, y, z
+    return out
 
 
 def quat_to_euler(q: np.ndarray, order: str) -> np.ndarray:

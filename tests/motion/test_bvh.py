@@ -20,7 +20,6 @@ from pipeline.errors import UserError
 from pipeline.motion.bvh import (
     BVH,
     bvh_to_local,
-    euler_to_quat,
     format_values,
     local_to_bvh,
     parse_decimal_rows,
@@ -492,18 +491,6 @@ def test_euler_convention_is_intrinsic_in_written_order(tmp_path, order):
                 @ _axis_matrix(order[2], angles[:, 2]))
     got = Rotation.from_quat(quats[:, 2], scalar_first=True).as_matrix()
     np.testing.assert_allclose(got, expected, atol=1e-12)
-
-
-@settings(max_examples=50, deadline=None)
-@given(order=st.lists(st.sampled_from("XYZ"), unique=True, min_size=1, max_size=3).map("".join),
-       seed=st.integers(0, 2**32 - 1))
-def test_euler_to_quat_matches_scipy(order, seed):
-    angles = np.random.default_rng(seed).uniform(-720, 720, (7, 5, len(order)))
-    want = Rotation.from_euler(order, angles.reshape(-1, len(order)), degrees=True).as_quat(scalar_first=True)
-    got = euler_to_quat(angles, order)
-    assert got.shape == (7, 5, 4)
-    np.testing.assert_allclose(np.linalg.norm(got, axis=-1), 1.0, atol=1e-14)
-    assert rotation_angle_deg(got.reshape(-1, 4), want).max() < 1e-9
 
 
 def test_local_positions_are_offsets_unless_channelled(tmp_path):

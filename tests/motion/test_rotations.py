@@ -119,3 +119,15 @@ def test_torch_functions_are_differentiable() -> None:
     xy = torch.randn(4, 6, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda a: T.quat_rotate(T.quat_from_angle_axis(a), a * 2), (v,))
     assert torch.autograd.gradcheck(lambda a: T.xy_to_matrix(a), (xy,))
+
+
+@settings(max_examples=50, deadline=None)
+@given(order=st.lists(st.sampled_from("XYZ"), unique=True, min_size=1, max_size=3).map("".join),
+       seed=st.integers(0, 2**32 - 1))
+def test_quat_from_euler_matches_scipy(order, seed):
+    angles = np.random.default_rng(seed).uniform(-720, 720, (7, 5, len(order)))
+    want = Rotation.from_euler(order, angles.reshape(-1, len(order)), degrees=True).as_quat(scalar_first=True)
+    got = R.quat_from_euler(angles, order)
+    assert got.shape == (7, 5, 4)
+    np.testing.assert_allclose(np.linalg.norm(got, axis=-1), 1.0, atol=1e-14)
+    assert same_rotation(got.reshape(-1, 4), want, tol=1e-15)
