@@ -41,8 +41,9 @@ from pipeline.generation.checkpoint import load_checkpoint
 from pipeline.generation.blend_in import blend_in
 from pipeline.generation.decoder import PRECISIONS, FusedDecoder
 from pipeline.io import staged_files
-from pipeline.generation.style import (LABELS_FILE, PCA, LabelTable, Posterior, StyleExample, blend,
-                                       encode_examples, fit_pca, load_example, load_labels, read_motion,
+from pipeline.numerics import PCA, fit_pca
+from pipeline.generation.style import (LABELS_FILE, LabelTable, Posterior, StyleExample, blend,
+                                       encode_examples, load_example, load_labels, read_motion,
                                        transition_schedule)
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.features import decode, extract

@@ -6,7 +6,6 @@ Every threshold is a parameter; `conf/evaluate/default.yaml` mirrors the default
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -15,6 +14,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import argrelextrema
 
 from pipeline.errors import UserError
+from pipeline.numerics import PCA, fit_pca
 
 BODY_PARTS = ("spine_head", "arms", "hands", "fingers", "legs")
 
@@ -85,48 +85,10 @@ def sliding_windows(x: np.ndarray, length: int, stride: int) -> np.ndarray:
     return np.moveaxis(view, -1, 1)
 
 
-@dataclass(frozen=True)
-class PCA:
-    """A linear basis fitted on reference features: x -> (x - mean) @ components.T."""
-
-    mean: np.ndarray        # (D,)
-    components: np.ndarray  # (k, D), orthonormal rows
-
-
-def pca_fit(x: np.ndarray | Sequence[np.ndarray], n_components: int) -> PCA:
-    """Principal axes (largest first) of (N, D) features, or of a list of such blocks pooled.
-
-    Blocks are accumulated as sums and scatter matrices, so a large corpus is never held as one float64 copy.
-    """
-    blocks = [x] if isinstance(x, np.ndarray) else list(x)
-    n, total, scatter = 0, 0.0, 0.0
-    for b in blocks:
-        b = np.asarray(b, dtype=np.float64)
-        n += b.shape[0]
-        total = total + b.sum(axis=0)
-        scatter = scatter + b.T @ b
-    mean = total / n
-    cov = scatter - n * np.outer(mean, mean)
-    _, v = linalg.eigh((cov + cov.T) / 2)
-    k = min(n_components, v.shape[1])
-    return PCA(mean=mean, components=v[:, ::-1][:, :k].T.copy())
-
-
-def pca_project(pca: PCA, x: np.ndarray, residual: bool = True) -> np.ndarray:
-    """Coordinates (N, k) in the basis, plus the norm of what lies outside it as one more column."""
-    xc = np.asarray(x, dtype=np.float64) - pca.mean
-    z = xc @ pca.components.T
-    if not residual:
-        return z
-    # Without this column, a generated set that drifts off the reference subspace would look perfect.
-    res = np.linalg.norm(xc - z @ pca.components, axis=-1, keepdims=True)
-    return np.concatenate([z, res], axis=-1)
-
-
 def raw_window_features(clips: Sequence[np.ndarray], mean: np.ndarray, std: np.ndarray, pca: PCA,
                         length: int = 30, stride: int = 10) -> np.ndarray:
     """Flattened windows (N, length * (k + 1)) of normalised, PCA-projected per-frame features of all clips."""
-    out = [sliding_windows(pca_project(pca, normalise(c, mean, std)), length, stride) for c in clips]
+    out = [sliding_windows(pca.coordinates(normalise(c, mean, std)), length, stride) for c in clips]
     out = [w.reshape(w.shape[0], int(np.prod(w.shape[1:]))) for w in out]
     return np.concatenate(out, axis=0) if out else np.empty((0, 0))
 
@@ -138,7 +100,7 @@ def fd_raw(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], mea
     Each frame is projected on the reference's first `frame_components` principal axes (plus the residual
     norm) so that a window of `length` frames stays small enough for a covariance estimate.
     """
-    pca = pca_fit([normalise(c, mean, std) for c in reference], frame_components)
+    pca = fit_pca([normalise(c, mean, std) for c in reference], frame_components)
     a = raw_window_features(generated, mean, std, pca, length, stride)
     b = raw_window_features(reference, mean, std, pca, length, stride)
     if a.shape[0] < 2 or b.shape[0] < 2:

@@ -160,12 +160,6 @@ def smooth_noise(rng: np.random.Generator, n: int, freq: float, fps: float, size
     return out[pad:pad + n]
 
 
-def smoothstep(u: np.ndarray) -> np.ndarray:
-    """3u^2 - 2u^3 on [0, 1] (zero slope at both ends), clipped outside."""
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
-
-
 def ramp_progress(x: np.ndarray, duration: float, ramp: float) -> np.ndarray:
     """Progress 0 -> 1 along a segment of `duration` s whose rate rises smoothly over the first `ramp` s, stays
     constant and falls over the last `ramp` s: every hit is left and reached the same way, however long the

@@ -2,7 +2,7 @@
 moved along PC1 (root velocity, Fig. root movement) and PC2 (hand trajectories, Fig. hand movement).
 
 Embeddings are the style posterior means of non-overlapping windows of every take (original, not mirrored);
-the PCA is fitted on them with `pipeline.generation.style.fit_pca` and a clip is moved with `PCA.move` through
+the PCA is fitted on them with `pipeline.numerics.fit_pca` and a clip is moved with `PCA.move` through
 the generator's own API, starting from the training mean pose like every evaluated clip.
 """
 from __future__ import annotations
@@ -75,7 +75,7 @@ def model_figures(ctx: "Context", fig_dir: Path, plot_dir: Path) -> None:
     clips = pd.read_csv(feats / "clips.csv")
     window = int(round(float(fcfg["pca_window_s"]) * gen.fps))
     mu, labels = window_embeddings(gen, anim, clips, window)
-    from pipeline.generation.style import fit_pca
+    from pipeline.numerics import fit_pca
 
     pca = fit_pca(mu)
     coords = pca.project(mu)[:, :2] * pca.std[:2]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.generation.style import smoothstep
+from pipeline.numerics import smoothstep
 from pipeline.motion import rotations as rot
 
 

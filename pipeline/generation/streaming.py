@@ -32,7 +32,8 @@ from pipeline.errors import UserError
 from pipeline.generation.blend_in import blend_in
 from pipeline.generation.decoder import FusedDecoder, _gru_cell, _root_step, _to_root, encode_speech_range, \
     speech_context
-from pipeline.generation.style import PCA, transition_schedule
+from pipeline.generation.style import transition_schedule
+from pipeline.numerics import PCA
 from pipeline.model.zeggs import yaw_of
 from pipeline.motion.features import decode
 from pipeline.motion.torch_rotations import quat_from_yaw

@@ -19,6 +19,7 @@ from pipeline.model.zeggs import ZeroEGGS
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.features import extract
 from pipeline.motion.skeleton import Skeleton
+from pipeline.numerics import smoothstep
 
 log = logging.getLogger(__name__)
 
@@ -137,12 +138,6 @@ def blend(embeddings: np.ndarray, weights: Sequence[float] | None = None) -> np.
     return np.tensordot(w, embeddings, axes=1).astype(np.float32)
 
 
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    """3x^2 - 2x^3 on [0, 1], clamped: a blend weight with zero slope at both ends."""
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
 def transition_schedule(embeddings: np.ndarray, starts: Sequence[int], n_frames: int, blend_frames: int,
                         first_frame: int = 0) -> np.ndarray:
     """Per-frame style (n_frames, D_e) of frames first_frame.. : embedding k from frame starts[k] on, each change
@@ -166,42 +161,6 @@ def transition_schedule(embeddings: np.ndarray, starts: Sequence[int], n_frames:
             w = (t >= starts[k]).astype(np.float64)
         out += w * (embeddings[k] - embeddings[k - 1])
     return out.astype(np.float32)
-
-
-@dataclass
-class PCA:
-    """Principal axes of a set of style embeddings: mean (D,), components (D, D) as rows, std (D,)."""
-
-    mean: np.ndarray
-    components: np.ndarray
-    std: np.ndarray
-
-    def move(self, embedding: np.ndarray, component: int, amount: float) -> np.ndarray:
-        """Shift embedding(s) (..., D) by `amount` standard deviations along principal component `component`."""
-        if not 0 <= component < len(self.std):
-            raise UserError(f"PCA component {component} out of range 0..{len(self.std) - 1}")
-        return (np.asarray(embedding, np.float64) + amount * self.std[component] * self.components[component]
-                ).astype(np.float32)
-
-    def project(self, embedding: np.ndarray) -> np.ndarray:
-        """Coordinates (..., D) of embedding(s) along the principal axes, in standard deviations."""
-        std = np.where(self.std > 0, self.std, 1.0)
-        return (np.asarray(embedding, np.float64) - self.mean) @ self.components.T / std
-
-
-def fit_pca(embeddings: np.ndarray) -> PCA:
-    """PCA of (N, D) embeddings by SVD; components sorted by variance, each with a deterministic sign."""
-    x = np.asarray(embeddings, dtype=np.float64)
-    if x.ndim != 2 or len(x) < 2:
-        raise UserError(f"PCA needs at least 2 embeddings, got shape {x.shape}")
-    mean = x.mean(axis=0)
-    _, s, vt = np.linalg.svd(x - mean, full_matrices=True)
-    # sign convention: the largest-magnitude coordinate of each axis is positive (SVD signs are arbitrary)
-    signs = np.sign(vt[np.arange(len(vt)), np.abs(vt).argmax(axis=1)])
-    vt = vt * np.where(signs == 0, 1.0, signs)[:, None]
-    std = np.zeros(x.shape[1])
-    std[: len(s)] = s / np.sqrt(len(x) - 1)
-    return PCA(mean, vt, std)
 
 
 # ----------------------------------------------------------------------------------------- style labels

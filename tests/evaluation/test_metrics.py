@@ -75,19 +75,6 @@ def test_sliding_windows_shape_and_content() -> None:
     assert M.sliding_windows(x[:3], 5, 1).shape == (0, 5, 2)
 
 
-def test_pca_residual_column_sees_off_subspace_drift() -> None:
-    rng = np.random.default_rng(3)
-    ref = np.zeros((200, 4))
-    ref[:, :2] = rng.normal(size=(200, 2))
-    pca = M.pca_fit(ref, 2)
-    off = ref.copy()
-    off[:, 3] = 5.0
-    z_ref, z_off = M.pca_project(pca, ref), M.pca_project(pca, off)
-    np.testing.assert_allclose(z_ref[:, 2], 0.0, atol=1e-9)
-    np.testing.assert_allclose(z_off[:, 2], 5.0, atol=1e-9)
-    np.testing.assert_allclose(z_off[:, :2], z_ref[:, :2], atol=1e-9)
-
-
 def test_fd_raw_zero_for_same_clips_and_grows_with_a_pose_offset() -> None:
     rng = np.random.default_rng(4)
     t = np.arange(600)[:, None]
@@ -312,16 +299,6 @@ def test_pearson() -> None:
     a, b = rng.normal(size=50), rng.normal(size=50)
     assert M.pearson(a, b) == pytest.approx(np.corrcoef(a, b)[0, 1])
     assert math.isnan(M.pearson(x, np.ones(10)))
-
-
-def test_pca_fit_pooled_blocks_equal_one_block() -> None:
-    rng = np.random.default_rng(10)
-    x = rng.normal(size=(300, 5)) @ rng.normal(size=(5, 5))
-    a, b = M.pca_fit(x, 3), M.pca_fit([x[:100], x[100:]], 3)
-    np.testing.assert_allclose(a.mean, b.mean, atol=1e-12)
-    np.testing.assert_allclose(np.abs(a.components @ b.components.T), np.eye(3), atol=1e-8)  # same axes up to sign
-    var = np.var((x - a.mean) @ a.components.T, axis=0)
-    assert np.all(np.diff(var) <= 0)  # largest first
 
 
 def test_hellinger_motion_per_part() -> None:

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 
 from pipeline.errors import UserError
-from pipeline.generation.style import (Posterior, blend, fit_pca, load_labels, parse_frames, smoothstep,
-                                       transition_schedule)
+from pipeline.generation.style import Posterior, blend, load_labels, parse_frames, transition_schedule
 
 
 def test_blend_is_the_normalised_weighted_mean() -> None:
@@ -40,30 +39,6 @@ def test_transition_is_smooth_and_reaches_each_style() -> None:
     with pytest.raises(UserError):
         transition_schedule(e, [5, 100, 200], 300, 10)
 
-
-def test_smoothstep_has_flat_ends() -> None:
-    x = np.array([-1.0, 0.0, 1e-4, 0.5, 1 - 1e-4, 1.0, 2.0])
-    y = smoothstep(x)
-    np.testing.assert_allclose(y[[0, 1, 3, 5, 6]], [0, 0, 0.5, 1, 1])
-    assert y[2] < 1e-7 and 1 - y[4] < 1e-7
-
-
-def test_pca_finds_the_main_axis_and_moves_along_it() -> None:
-    rng = np.random.default_rng(0)
-    axis = np.array([3.0, 4.0, 0.0, 0.0]) / 5.0
-    x = rng.standard_normal((500, 1)) * 5.0 * axis + rng.standard_normal((500, 4)) * 0.1 + 7.0
-    pca = fit_pca(x)
-    assert abs(abs(pca.components[0] @ axis) - 1.0) < 1e-3
-    assert pca.std[0] == pytest.approx(np.std(x @ pca.components[0], ddof=1))
-    e = x[3]
-    moved = pca.move(e, 0, 2.0)
-    delta = pca.project(moved) - pca.project(e)
-    np.testing.assert_allclose(delta, [2.0, 0, 0, 0], atol=1e-5)
-    np.testing.assert_allclose(np.linalg.norm(moved - e), 2.0 * pca.std[0], rtol=1e-5)
-    # signs are deterministic: refitting a shuffled copy gives the same axes
-    np.testing.assert_allclose(fit_pca(x[::-1]).components, pca.components, atol=1e-8)
-    with pytest.raises(UserError):
-        pca.move(e, 4, 1.0)
 
 
 def test_posterior_draw_temperature() -> None:
