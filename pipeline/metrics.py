@@ -5,7 +5,6 @@ Every threshold is a parameter; `conf/evaluate/default.yaml` mirrors the default
 """
 from __future__ import annotations
 
-import re
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -14,21 +13,8 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import argrelextrema
 
 from pipeline.errors import UserError
+from pipeline.motion.skeleton import body_parts, hand_joints, upper_body_joints
 from pipeline.numerics import PCA, fit_pca
-
-BODY_PARTS = ("spine_head", "arms", "hands", "fingers", "legs")
-
-# Keyword -> body part, tried in this order so that "RightHandIndex1" is a finger before it is a hand and
-# "RightForeArm" an arm; a joint that matches nothing inherits its parent's part.
-_PART_KEYWORDS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("fingers", ("thumb", "index", "middle", "ring", "pinky", "pinkie", "finger", "metacarpal")),
-    ("hands", ("hand", "wrist", "palm")),
-    ("arms", ("shoulder", "clavicle", "collar", "arm", "elbow")),
-    ("legs", ("upleg", "thigh", "leg", "knee", "shin", "calf", "foot", "ankle", "toe", "heel", "hipjoint")),
-    ("spine_head", ("hips", "pelvis", "root", "spine", "chest", "back", "torso", "neck", "head", "jaw")),
-)
-_FOOT_KEYWORDS = ("foot", "ankle", "toe", "heel")
-
 
 # ----------------------------------------------------------------------------------------------------------
 # Fréchet distance
@@ -168,75 +154,6 @@ def fd_kinetic(generated: np.ndarray, reference: np.ndarray, standardize: bool =
         mean, std = reference.mean(axis=0), reference.std(axis=0)
         generated, reference = normalise(generated, mean, std, eps), normalise(reference, mean, std, eps)
     return frechet_distance(generated, reference)
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Body parts from joint names
-# ----------------------------------------------------------------------------------------------------------
-
-def _plain(name: str) -> str:
-    """Joint name without a namespace prefix (mixamorig:Hips -> hips), lower case."""
-    return re.split(r"[:|]", name)[-1].lower()
-
-
-def body_part_of(names: Sequence[str], parents: Sequence[int] | None = None) -> list[str]:
-    """Body part of every joint (one of BODY_PARTS), from name keywords; unmatched joints inherit the parent's."""
-    out: list[str] = []
-    for j, name in enumerate(names):
-        plain = _plain(name)
-        part = next((p for p, keys in _PART_KEYWORDS if any(k in plain for k in keys)), None)
-        if part is None:
-            parent = -1 if parents is None else int(parents[j])
-            part = out[parent] if 0 <= parent < j else "spine_head"
-        out.append(part)
-    return out
-
-
-def body_parts(names: Sequence[str], parents: Sequence[int] | None = None) -> dict[str, np.ndarray]:
-    """Joint indices per body part, for parts that have at least one joint."""
-    part = np.array(body_part_of(names, parents))
-    return {p: np.flatnonzero(part == p) for p in BODY_PARTS if np.any(part == p)}
-
-
-def upper_body_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> np.ndarray:
-    """Spine/head, arm and hand joints (no fingers, whose many joints would outweigh the wrists; no legs)."""
-    part = np.array(body_part_of(names, parents))
-    return np.flatnonzero(np.isin(part, ["spine_head", "arms", "hands"]))
-
-
-def side_of(name: str) -> str | None:
-    """'left', 'right' or None from a joint name (Left*/Right*, *_L/*_R, L*/R* before a capital)."""
-    base = re.split(r"[:|]", name)[-1]
-    low = base.lower()
-    if "left" in low:
-        return "left"
-    if "right" in low:
-        return "right"
-    if re.match(r"^L[A-Z_]", base) or re.search(r"[_.]l$", low) or low.startswith("l_"):
-        return "left"
-    if re.match(r"^R[A-Z_]", base) or re.search(r"[_.]r$", low) or low.startswith("r_"):
-        return "right"
-    return None
-
-
-def hand_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> tuple[int, int]:
-    """Indices of the left and right wrist (the first hand joint of each side in file order)."""
-    part = body_part_of(names, parents)
-    found: dict[str, int] = {}
-    for j, name in enumerate(names):
-        side = side_of(name)
-        if part[j] == "hands" and side is not None and side not in found:
-            found[side] = j
-    if len(found) < 2:
-        raise UserError(f"skeleton has no left and right hand joints (names: {', '.join(names[:8])}, ...)")
-    return found["left"], found["right"]
-
-
-def foot_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> np.ndarray:
-    """Indices of foot, ankle, toe and heel joints."""
-    part = body_part_of(names, parents)
-    return np.array([j for j, n in enumerate(names)
-                     if part[j] == "legs" and any(k in _plain(n) for k in _FOOT_KEYWORDS)], dtype=np.int64)
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ import numpy as np
 from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
-from pipeline.metrics import body_part_of, side_of
+from pipeline.motion.skeleton import body_part_of, side_of
 
 log = logging.getLogger(__name__)
 

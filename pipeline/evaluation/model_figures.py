@@ -62,7 +62,7 @@ def model_figures(ctx: "Context", fig_dir: Path, plot_dir: Path) -> None:
     """Fig. PCA, Fig. root movement and Fig. hand movement for the model of the held-out set."""
     from omegaconf import OmegaConf
 
-    from pipeline import metrics as M
+    from pipeline.motion.skeleton import hand_joints
     from pipeline.generate import Generator
 
     fcfg = ctx.ecfg["figures"]
@@ -106,7 +106,7 @@ def model_figures(ctx: "Context", fig_dir: Path, plot_dir: Path) -> None:
     F.write_csv(plot_dir / "pc1_root_velocity.csv", [{"shift": k, "mean_root_speed": float(np.mean(v))}
                                                      for k, v in speeds.items()])
 
-    left, right = M.hand_joints(gen.skeleton.names, gen.skeleton.parents)
+    left, right = hand_joints(gen.skeleton.names, gen.skeleton.parents)
     tracks = {k: moved_clip(gen, speech, embedding, pca, 1, a)["relative"][:, [left, right]]
               for k, a in amounts.items()}
     F.hand_trajectories(tracks, f"{take['take']} moved along PC2: wrists relative to the hips (front view)",

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import metrics as M
+from pipeline.motion.skeleton import upper_body_joints
 from pipeline.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -32,7 +33,7 @@ AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".aiff", ".aif", ".mp3")
 def motion_beats(positions: np.ndarray, names: Sequence[str], parents: np.ndarray, dt: float,
                  smooth: float) -> np.ndarray:
     """Motion beats as the evaluate stage finds them: minima of the smoothed mean upper-body joint speed."""
-    return M.motion_beat_frames(positions, M.upper_body_joints(names, parents), dt, smooth)
+    return M.motion_beat_frames(positions, upper_body_joints(names, parents), dt, smooth)
 
 
 def shift_frames(n_frames: int, fps: float, min_shift_s: float) -> np.ndarray:

@@ -17,6 +17,7 @@ import numpy as np
 
 from pipeline import audio as audio_mod
 from pipeline import metrics as M
+from pipeline.motion.skeleton import body_parts, foot_joints, upper_body_joints
 from pipeline.evaluation.data import Motion
 
 log = logging.getLogger(__name__)
@@ -68,7 +69,7 @@ def hellinger(gen: Sequence[Motion], ref: Sequence[Motion], fn: Callable[[np.nda
               bins: int, upper_percentile: float = 100.0) -> dict[str, float]:
     """Hellinger distance per body part between per-joint speed or acceleration histograms."""
     first = ref[0]
-    parts = M.body_parts(first.names, first.parents)
+    parts = body_parts(first.names, first.parents)
     a = np.concatenate([fn(g.local, g.dt) for g in gen])
     b = np.concatenate([fn(r.local, r.dt) for r in ref])
     return M.hellinger_by_part(a, b, parts, bins, upper_percentile)
@@ -98,7 +99,7 @@ def beat_align(m: Motion, onsets: np.ndarray, cfg: Mapping[str, Any], frames: in
     """Beat alignment of a clip's upper-body beats with onsets, over its first `frames` frames."""
     pos = m.positions if frames is None else m.positions[:frames]
     onsets = onsets if frames is None else onsets[onsets < frames]
-    beats = M.motion_beat_frames(pos, M.upper_body_joints(m.names, m.parents), m.dt, float(cfg["smooth"]))
+    beats = M.motion_beat_frames(pos, upper_body_joints(m.names, m.parents), m.dt, float(cfg["smooth"]))
     return M.beat_align_score(beats, onsets, float(cfg["sigma"]))
 
 
@@ -133,7 +134,7 @@ def pooled(clips: Sequence[Motion], fn: Callable[[np.ndarray, float], np.ndarray
 def feet_sliding(clips: Sequence[Motion], cfg: Mapping[str, Any]) -> float:
     """Mean over clips of the horizontal foot speed in ground contact (cm/s)."""
     first = clips[0]
-    feet = M.foot_joints(first.names, first.parents)
+    feet = foot_joints(first.names, first.parents)
     if feet.size == 0:
         return float("nan")
     return _nanmean([M.foot_sliding(c.positions, feet, c.dt, float(cfg["contact_height"]),

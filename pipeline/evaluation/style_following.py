@@ -14,6 +14,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from pipeline import metrics as M
+from pipeline.motion.skeleton import body_parts, hand_joints, side_of, side_pair
 from pipeline.evaluation.data import Motion
 
 STYLE_STATS = ("hand_height", "hand_radius", "hand_spread", "sway")
@@ -30,12 +31,6 @@ def _find(names: Sequence[str], *candidates: str) -> int | None:
     return next((low.index(c.lower()) for c in candidates if c.lower() in low), None)
 
 
-def _pair(names: Sequence[str], stem: str) -> tuple[int, int] | None:
-    """Left and right joint named `Left<stem>` / `Right<stem>`, if both exist."""
-    left, right = _find(names, f"Left{stem}"), _find(names, f"Right{stem}")
-    return None if left is None or right is None else (left, right)
-
-
 def _period(x: np.ndarray, dt: float) -> float:
     """Mean period (s) of an oscillation from its mean crossings (the clip length when it never crosses)."""
     x = x - x.mean()
@@ -49,7 +44,7 @@ def descriptors(m: Motion) -> dict[str, float]:
     depend on where the take faces. Joints a skeleton lacks give 0 (the same for every clip of it)."""
     out = dict(clip_style_stats(m))
     p, dt, names = m.local, m.dt, m.names
-    left, right = M.hand_joints(names, m.parents)
+    left, right = hand_joints(names, m.parents)
     wrists = p[:, [left, right]]
     hips = int(np.flatnonzero(np.asarray(m.parents) < 0)[0])
     head = _find(names, "Head")
@@ -77,14 +72,14 @@ def descriptors(m: Motion) -> dict[str, float]:
         "sway_period": _period(p[:, hips, 0], dt),
         "root_disp_std": float(np.linalg.norm(m.positions[:, hips][:, [0, 2]].std(axis=0))),
     })
-    arm, fore, foot = _pair(names, "Arm"), _pair(names, "ForeArm"), _pair(names, "Foot")
+    arm, fore, foot = side_pair(names, "Arm"), side_pair(names, "ForeArm"), side_pair(names, "Foot")
     ref_y = p[:, spine, 1] if spine is not None else p[:, hips, 1]
     out["shoulder_height"] = float((p[:, list(arm), 1].mean(axis=1) - ref_y).mean()) if arm else 0.0
     out["elbow_lateral"] = float(np.abs(p[:, list(fore), 0]).mean()) if fore else 0.0
     out["stance"] = float(np.abs(p[:, foot[0], 0] - p[:, foot[1], 0]).mean() / 2) if foot else 0.0
-    fingers = M.body_parts(names, m.parents).get("fingers")
+    fingers = body_parts(names, m.parents).get("fingers")
     if fingers is not None and fingers.size:
-        side = np.array([M.side_of(names[j]) == "left" for j in fingers])
+        side = np.array([side_of(names[j]) == "left" for j in fingers])
         wrist_of = np.where(side, left, right)
         out["finger_speed"] = float(M.joint_speed(p[:, fingers], dt).mean())
         out["finger_reach"] = float(np.linalg.norm(p[:, fingers] - p[:, wrist_of], axis=-1).mean())

@@ -10,6 +10,7 @@ from scipy import linalg
 
 from pipeline import metrics as M
 from pipeline.errors import UserError
+from pipeline.motion.skeleton import BODY_PARTS, body_parts
 
 DT = 1.0 / 60.0
 
@@ -128,41 +129,6 @@ def test_fd_kinetic_identical_zero_and_shift_known_after_standardisation() -> No
     # Shift every dimension by one reference std: after standardisation that is |1|^2 per dimension.
     gen = ref + ref.std(axis=0)
     assert M.fd_kinetic(gen, ref) == pytest.approx(4.0, rel=1e-9)
-
-
-# ---------------------------------------------------------------- body parts
-
-def test_body_parts_from_zeggs_names() -> None:
-    part = dict(zip(ZEGGS_LIKE, M.body_part_of(ZEGGS_LIKE)))
-    assert part["Hips"] == part["Head"] == part["HeadEnd"] == part["Spine2"] == "spine_head"
-    assert part["RightShoulder"] == part["LeftForeArm"] == part["RightForeArmEnd"] == "arms"
-    assert part["RightHand"] == part["LeftHand"] == "hands"
-    assert part["RightHandThumb1"] == part["LeftHandPinky1"] == part["RightHandRing1"] == "fingers"
-    assert part["LeftUpLeg"] == part["RightToeBase"] == "legs"
-    assert M.hand_joints(ZEGGS_LIKE) == (ZEGGS_LIKE.index("LeftHand"), ZEGGS_LIKE.index("RightHand"))
-    feet = [ZEGGS_LIKE[j] for j in M.foot_joints(ZEGGS_LIKE)]
-    assert sorted(feet) == ["LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase"]
-    upper = {ZEGGS_LIKE[j] for j in M.upper_body_joints(ZEGGS_LIKE)}
-    assert "RightHand" in upper and "Head" in upper and "LeftLeg" not in upper and "RightHandIndex1" not in upper
-
-
-def test_body_parts_from_cmu_and_mixamo_names_and_parent_inheritance() -> None:
-    cmu = ["Hips", "LHipJoint", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LowerBack", "Spine",
-           "Neck", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LeftFingerBase", "LFingers",
-           "LThumb", "RightShoulder", "RightArm", "RightForeArm", "RightHand", "RThumb"]
-    part = dict(zip(cmu, M.body_part_of(cmu)))
-    assert part["LHipJoint"] == "legs" and part["Hips"] == part["LowerBack"] == "spine_head"
-    assert part["LFingers"] == part["LThumb"] == part["LeftFingerBase"] == "fingers"
-    assert M.hand_joints(cmu) == (cmu.index("LeftHand"), cmu.index("RightHand"))
-    assert M.side_of("LThumb") == "left" and M.side_of("RThumb") == "right" and M.side_of("LowerBack") is None
-    mixamo = ["mixamorig:Hips", "mixamorig:Spine", "mixamorig:LeftHand", "mixamorig:LeftHandIndex1",
-              "mixamorig:RightHand", "Prop"]
-    parents = [-1, 0, 1, 2, 1, 4]
-    parts = M.body_part_of(mixamo, parents)
-    assert parts == ["spine_head", "spine_head", "hands", "fingers", "hands", "hands"]  # "Prop" inherits
-    assert set(M.body_parts(mixamo, parents)) == {"spine_head", "hands", "fingers"}
-    with pytest.raises(UserError):
-        M.hand_joints(["Hips", "Spine", "Head"])
 
 
 # ---------------------------------------------------------------- Hellinger
@@ -305,9 +271,9 @@ def test_hellinger_motion_per_part() -> None:
     rng = np.random.default_rng(11)
     clips = [rng.normal(size=(200, len(ZEGGS_LIKE), 3)).cumsum(axis=0) for _ in range(2)]
     same = M.hellinger_motion(clips, clips, ZEGGS_LIKE, DT, n_bins=20)
-    assert set(same) == {"speed", "accel"} and set(same["speed"]) == set(M.BODY_PARTS)
+    assert set(same) == {"speed", "accel"} and set(same["speed"]) == set(BODY_PARTS)
     assert all(v == pytest.approx(0.0, abs=1e-12) for d in same.values() for v in d.values())
-    legs = M.body_parts(ZEGGS_LIKE)["legs"]
+    legs = body_parts(ZEGGS_LIKE)["legs"]
     fast = [c.copy() for c in clips]
     for c in fast:
         c[:, legs] *= 50.0  # legs move 50 times faster: their histograms no longer overlap
