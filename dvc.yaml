@@ -129,6 +129,7 @@ stages:
       deps:
         - pipeline/generate.py
         - pipeline/generation
+        - pipeline/numerics.py
         - pipeline/model
         - pipeline/motion
         - pipeline/audio.py
@@ -150,10 +151,10 @@ stages:
     deps:
       - pipeline/evaluate.py
       - pipeline/evaluation
-      - pipeline/metrics.py
       - pipeline/render.py
       - pipeline/generate.py
       - pipeline/generation
+      - pipeline/numerics.py
       - pipeline/model
       - pipeline/motion
       - pipeline/audio.py

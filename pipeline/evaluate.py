@@ -34,7 +34,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.cli import entry_point
 from pipeline.config import load_params
 from pipeline.errors import UserError

@@ -1,5 +1,5 @@
 # The `evaluate` stage (pipeline/evaluate.py): objective metrics, style following, figures, previews.
-# Metric thresholds mirror the defaults of pipeline/metrics.py; change them here, never in code.
+# Metric thresholds mirror the defaults of pipeline/evaluation/metrics.py; change them here, never in code.
 sets: [heldout, unseen]          # output sets under paths.outputs, each with a manifest.csv
 heldout_set: heldout             # the set whose style following is scored (style_corr_*)
 unseen_set: unseen               # the set scored for the unseen style (oration_*)

@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.motion.skeleton import upper_body_joints
 from pipeline.errors import UserError
 

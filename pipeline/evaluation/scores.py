@@ -16,7 +16,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from pipeline import audio as audio_mod
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.motion.skeleton import body_parts, foot_joints, upper_body_joints
 from pipeline.evaluation.data import Motion
 

@@ -1,7 +1,7 @@
 """Style following: does a generated clip carry the statistics of its style example, and does a style never seen
 in training (Oration) come out as itself?
 
-Statistics are measured the same way on the example and on the output (pipeline.metrics.style_stats), then
+Statistics are measured the same way on the example and on the output (pipeline.evaluation.metrics.style_stats), then
 correlated over all held-out clips. Generator parameters of the synthetic corpus are measured by a linear probe
 from motion descriptors, fitted on the training takes' ground truth only, so that nothing here is fitted to a
 generated clip.
@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.motion.skeleton import body_parts, hand_joints, side_of, side_pair
 from pipeline.evaluation.data import Motion
 

@@ -9,7 +9,7 @@ from omegaconf import OmegaConf
 from scipy import signal
 
 from pipeline import audio as audio_mod
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.config import compose
 from pipeline.data import espeak as ES
 from pipeline.data import room as R

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.errors import UserError
 from pipeline.motion.skeleton import BODY_PARTS, body_parts
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.errors import UserError
 from pipeline.evaluation import real_speech as RS
 
