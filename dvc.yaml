@@ -72,6 +72,7 @@ stages:
     cmd: python -m pipeline.train variant=all,no_oration
     deps:
       - pipeline/train.py
+      - pipeline/generation/checkpoint.py
       - pipeline/model
       - pipeline/data/windows.py
       - pipeline/data/splits.py

@@ -34,6 +34,7 @@ from pipeline.config import load_params
 from pipeline.data.splits import takes_table
 from pipeline.data.windows import Batch, FeatureStore, WindowSampler, load_features, select_clips
 from pipeline.errors import UserError
+from pipeline.generation.checkpoint import read_checkpoint, save_checkpoint
 from pipeline.io import atomic_path
 from pipeline.model.losses import (OUTPUT_BLOCKS, STD_MATCH_REDUCE, TERMS, ancestor_matrix, kl_divergence,
                                    kl_weight, reconstruction_terms, std_match, total_loss)
@@ -228,20 +229,6 @@ def evaluate(model: ZeroEGGS, loss_fn: LossFn, sampler: WindowSampler, tcfg: Map
 
 # ----------------------------------------------------------------------------- checkpoints
 
-def save_checkpoint(path: Path, state: Mapping[str, Any]) -> None:
-    """Write the checkpoint atomically: a kill mid-write leaves the previous file intact."""
-    with atomic_path(path) as tmp:
-        torch.save(dict(state), tmp)
-
-
-def load_checkpoint(path: Path) -> dict[str, Any]:
-    """Read one of our checkpoints (state dicts and plain values only: weights_only)."""
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:
-        raise UserError(f"cannot read checkpoint: {str(err).splitlines()[0]}", path) from None
-
-
 class StopFlag:
     """SIGINT/SIGTERM set a flag; the loop checkpoints at the next iteration boundary and exits."""
 
@@ -317,7 +304,7 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
     fingerprint = _fingerprint(cfg, variant)
     start, history, acc = 0, [], {"n": 0}
     if tcfg["resume"] and ckpt_path.exists():
-        ck = load_checkpoint(ckpt_path)
+        ck = read_checkpoint(ckpt_path)
         if ck.get("fingerprint") != fingerprint or ck.get("world_size") != ddp.world:
             raise UserError("checkpoint was trained with another configuration or process count; "
                             "remove it or set train.resume=false", ckpt_path)

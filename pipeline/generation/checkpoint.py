@@ -1,15 +1,17 @@
-"""Reading a trained ZeroEGGS checkpoint (docs/ARCHITECTURE.md, "Checkpoints") for generation."""
+"""The checkpoint file (docs/ARCHITECTURE.md, "Checkpoints"): written atomically by training, read back whole to
+resume it, and loaded as a checked model for generation."""
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 import torch
 
 from pipeline.errors import UserError, reason
+from pipeline.io import atomic_path
 from pipeline.model.zeggs import ZeroEGGS, build_model
 from pipeline.motion.skeleton import Skeleton
 
@@ -95,6 +97,21 @@ def _build(cfg: dict[str, Any], state: dict[str, torch.Tensor], path: Path) -> Z
     return model
 
 
+def save_checkpoint(path: Path, state: Mapping[str, Any]) -> None:
+    """Write a checkpoint atomically: a kill mid-write leaves the previous file intact."""
+    with atomic_path(path) as tmp:
+        torch.save(dict(state), tmp)
+
+
+def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dict[str, Any]:
+    """Everything a checkpoint file holds (state dicts and plain values only: weights_only); UserError if unreadable."""
+    try:
+        # weights_only: a checkpoint is data, never code (a pickle's __reduce__ payload is refused unrun)
+        return torch.load(path, map_location=device, weights_only=True)
+    except Exception as err:  # torch raises many types for a corrupt or foreign file
+        raise UserError(f"cannot read checkpoint ({reason(err)})", path) from None
+
+
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loaded:
     """Load `model`, `model_cfg` and `skeleton` from a checkpoint (weights_only); UserError if unusable."""
     path = Path(path)
@@ -102,11 +119,7 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
         path = path / "checkpoint.pt"
     if not path.is_file():
         raise UserError("checkpoint not found (train it first: `dvc repro`, or pass checkpoint=PATH)", path)
-    try:
-        # weights_only: a checkpoint is data, never code (a pickle's __reduce__ payload is refused unrun)
-        ckpt = torch.load(path, map_location=device, weights_only=True)
-    except Exception as err:  # torch raises many types for a corrupt or foreign file
-        raise UserError(f"cannot read checkpoint ({reason(err)})", path) from None
+    ckpt = read_checkpoint(path, device)
     if not isinstance(ckpt, dict) or any(k not in ckpt for k in REQUIRED_KEYS) or not (
             "model_cfg" in ckpt or "model_config" in ckpt):
         have = sorted(map(str, ckpt)) if isinstance(ckpt, dict) else type(ckpt).__name__

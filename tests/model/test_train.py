@@ -16,7 +16,8 @@ from omegaconf import OmegaConf
 
 from pipeline.config import ROOT, compose
 from pipeline.errors import UserError
-from pipeline.train import load_checkpoint, train
+from pipeline.generation.checkpoint import read_checkpoint
+from pipeline.train import train
 from tests.model.model_takes import make_features_dir
 
 
@@ -48,7 +49,7 @@ def test_train_writes_outputs_and_learns(features, tmp_path):
     assert saved["heldout_loss"] > 0 and saved["heldout_mean_pose_loss"] > 0
     rows = (out / "plots" / "loss.csv").read_text().splitlines()
     assert rows[0].startswith("iter,loss,lr,kl") and len(rows) == 1 + 20
-    ck = load_checkpoint(out / "checkpoint.pt")
+    ck = read_checkpoint(out / "checkpoint.pt")
     assert ck["iteration"] == 40 and ck["model_cfg"]["n_joints"] == 6 and ck["skeleton"]["parents"][0] == -1
     assert {"optimizer", "scheduler", "rng", "sampler"} <= set(ck)
 
@@ -74,7 +75,7 @@ def test_resume_equals_an_uninterrupted_run(features, tmp_path):
     parts = tmp_path / "parts"
     train(_cfg(features, "train.iters=4", "train.checkpoint_every=2"), "all", parts)
     train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.resume=true"), "all", parts)
-    a, b = load_checkpoint(straight / "checkpoint.pt"), load_checkpoint(parts / "checkpoint.pt")
+    a, b = read_checkpoint(straight / "checkpoint.pt"), read_checkpoint(parts / "checkpoint.pt")
     assert _same_state(a["model"], b["model"])
     assert a["history"] == b["history"]
     assert a["sampler"] == b["sampler"]
@@ -89,7 +90,7 @@ def test_prefetch_thread_gives_the_same_run_and_resumes_exactly(features, tmp_pa
     train(_cfg(features, "train.iters=4", "train.checkpoint_every=2", "train.prefetch=3"), "all", ahead)
     resumed = train(_cfg(features, "train.iters=6", "train.checkpoint_every=2", "train.prefetch=3",
                          "train.resume=true"), "all", ahead)
-    a, b = load_checkpoint(tmp_path / "a" / "checkpoint.pt"), load_checkpoint(ahead / "checkpoint.pt")
+    a, b = read_checkpoint(tmp_path / "a" / "checkpoint.pt"), read_checkpoint(ahead / "checkpoint.pt")
     assert _same_state(a["model"], b["model"]) and a["sampler"] == b["sampler"]  # the thread's lead is not saved
     assert plain["final_loss"] == resumed["final_loss"]
 
@@ -112,7 +113,7 @@ def _wait_for_checkpoint(path: Path, proc: subprocess.Popen, minimum: int, timeo
     while time.time() < end:
         if path.exists():
             try:
-                if load_checkpoint(path)["iteration"] >= minimum:
+                if read_checkpoint(path)["iteration"] >= minimum:
                     return
             except UserError:
                 pass
@@ -127,7 +128,7 @@ def test_killed_process_resumes_to_the_same_weights(features, tmp_path, sig):
     _params_file(features, tmp_path, "train.iters=24", "train.checkpoint_every=2")
     done = _run(tmp_path, "variant=all")
     assert done.returncode == 0, done.stderr
-    reference = load_checkpoint(tmp_path / "models" / "all" / "checkpoint.pt")
+    reference = read_checkpoint(tmp_path / "models" / "all" / "checkpoint.pt")
     (tmp_path / "models" / "all" / "checkpoint.pt").unlink()
 
     proc = _run(tmp_path, "variant=all", wait=False)
@@ -136,11 +137,11 @@ def test_killed_process_resumes_to_the_same_weights(features, tmp_path, sig):
     proc.send_signal(sig)
     code = proc.wait(timeout=60)
     assert code == (-signal.SIGKILL if sig == signal.SIGKILL else 128 + signal.SIGTERM)
-    stopped = load_checkpoint(ckpt)  # readable: never half-written
+    stopped = read_checkpoint(ckpt)  # readable: never half-written
     assert 4 <= stopped["iteration"] < 24
     resumed = _run(tmp_path, "variant=all", "train.resume=true")
     assert resumed.returncode == 0, resumed.stderr
-    final = load_checkpoint(ckpt)
+    final = read_checkpoint(ckpt)
     assert final["iteration"] == 24
     assert _same_state(final["model"], reference["model"])
 
@@ -155,7 +156,7 @@ def test_ddp_two_processes_gloo(features, tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     metrics = json.loads((tmp_path / "models" / "all" / "metrics.json").read_text())
     assert metrics["world_size"] == 2 and metrics["ranks_in_sync"] is True
-    ck = load_checkpoint(tmp_path / "models" / "all" / "checkpoint.pt")
+    ck = read_checkpoint(tmp_path / "models" / "all" / "checkpoint.pt")
     assert len(ck["rng"]) == 2 and ck["sampler"][0] != ck["sampler"][1]
 
 
@@ -164,10 +165,10 @@ def test_variants_side_by_side_equal_each_trained_alone(features, tmp_path):
     _params_file(features, tmp_path, "train.iters=6", "train.checkpoint_every=3", "train.jobs=2")
     both = _run(tmp_path, "variant=all,no_oration")
     assert both.returncode == 0, both.stderr
-    together = {v: load_checkpoint(tmp_path / "models" / v / "checkpoint.pt") for v in ("all", "no_oration")}
+    together = {v: read_checkpoint(tmp_path / "models" / v / "checkpoint.pt") for v in ("all", "no_oration")}
     for v in ("all", "no_oration"):
         alone = train(_cfg(features, "train.iters=6", "train.checkpoint_every=3"), v, tmp_path / "alone" / v)
-        assert _same_state(together[v]["model"], load_checkpoint(tmp_path / "alone" / v / "checkpoint.pt")["model"])
+        assert _same_state(together[v]["model"], read_checkpoint(tmp_path / "alone" / v / "checkpoint.pt")["model"])
         assert json.loads((tmp_path / "models" / v / "metrics.json").read_text())["final_loss"] == alone["final_loss"]
     assert not _same_state(together["all"]["model"], together["no_oration"]["model"])
     res = _run(tmp_path, "variant=all,nonsense")
@@ -183,7 +184,7 @@ def test_sigterm_to_the_side_by_side_run_checkpoints_every_variant(features, tmp
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=120) == 128 + signal.SIGTERM
     for v in ("all", "no_oration"):
-        assert 2 <= load_checkpoint(tmp_path / "models" / v / "checkpoint.pt")["iteration"] < 400
+        assert 2 <= read_checkpoint(tmp_path / "models" / v / "checkpoint.pt")["iteration"] < 400
 
 
 def test_cli_errors_are_one_line(tmp_path):

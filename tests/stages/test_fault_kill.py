@@ -217,7 +217,7 @@ runpy.run_module("pipeline.train", run_name="__main__")
 
 
 def test_kill_while_writing_the_checkpoint_resumes_bit_identically(tmp_path):
-    from pipeline.train import load_checkpoint
+    from pipeline.generation.checkpoint import read_checkpoint
     from tests.model.model_takes import make_features_dir
     from tests.model.test_train import _params_file, _run, _same_state
 
@@ -226,18 +226,18 @@ def test_kill_while_writing_the_checkpoint_resumes_bit_identically(tmp_path):
     done = _run(tmp_path, "variant=all")
     assert done.returncode == 0, done.stderr
     ckpt = tmp_path / "models" / "all" / "checkpoint.pt"
-    reference = load_checkpoint(ckpt)
+    reference = read_checkpoint(ckpt)
     ckpt.unlink()
     env = dict(os.environ, PYTHONPATH=str(ROOT), KILL_AT_SAVE="4")  # the 4th checkpoint: iteration 8
     torn = subprocess.run([sys.executable, "-c", _TORN_SAVE, "variant=all"], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=300)
     assert torn.returncode == -signal.SIGKILL, torn.stderr[-2000:]
     # the half-written bytes never reached the checkpoint's name: it is the previous, whole one
-    assert load_checkpoint(ckpt)["iteration"] == 6
+    assert read_checkpoint(ckpt)["iteration"] == 6
     assert len([p for p in ckpt.parent.iterdir() if ".tmp-" in p.name]) == 1
     resumed = _run(tmp_path, "variant=all", "train.resume=true")
     assert resumed.returncode == 0, resumed.stderr
-    final = load_checkpoint(ckpt)
+    final = read_checkpoint(ckpt)
     assert final["iteration"] == 12 and _same_state(final["model"], reference["model"])
     assert final["history"] == reference["history"]
     assert [p.name for p in ckpt.parent.iterdir() if ".tmp-" in p.name] == []  # swept by the next write
