@@ -16,6 +16,7 @@ stages:
         - pipeline/assets/words
         - pipeline/data/zeggs_skeleton.py
         - pipeline/motion/bvh.py
+        - pipeline/motion/decimal_text.py
       params:
         - seed
         - synth
@@ -42,6 +43,7 @@ stages:
     deps:
       - pipeline/data/ingest.py
       - pipeline/motion/bvh.py
+      - pipeline/motion/decimal_text.py
       - pipeline/audio.py
       - ${data.raw_dir}
       - ${data.info_csv}

@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from pipeline.config import compose
 from pipeline.data import featurize
-from pipeline.motion.bvh import benchmark_io
+from pipeline.motion.bvh_bench import benchmark_io
 
 
 def main() -> None:

@@ -30,6 +30,7 @@ from pipeline import audio as audio_mod  # noqa: E402
 from pipeline.generation.decoder import FusedDecoder  # noqa: E402
 from pipeline.model.zeggs import build_model  # noqa: E402
 from pipeline.motion import bvh as bvh_mod  # noqa: E402
+from pipeline.motion.bvh_bench import synthetic_bvh  # noqa: E402
 from pipeline.motion.features import extract  # noqa: E402
 
 
@@ -63,7 +64,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         # inputs on disk, as a user would give them
-        clip = bvh_mod.synthetic_bvh(75, frames, seed=1)
+        clip = synthetic_bvh(75, frames, seed=1)
         bvh_path = Path(tmp) / "style.bvh"
         bvh_mod.write_bvh(bvh_path, clip)
         sr = int(acfg.sample_rate)

@@ -26,6 +26,7 @@ from pipeline.config import load_params
 from pipeline.errors import UserError
 from pipeline.io import atomic_dir
 from pipeline.motion import bvh as bvh_mod
+from pipeline.motion.resample import resample
 from pipeline.motion.features import BLOCKS, block_slices, extract, output_dim
 from pipeline.motion.mirror import mirror
 
@@ -93,7 +94,7 @@ def take_clips(row: Mapping[str, Any], cfg: Mapping[str, Any]) -> list[Clip]:
             else:
                 # A copy `ratio` times as long: motion resampled to fps * ratio and played back at fps,
                 # audio resampled the same way (pitch shifts with it, as in the authors' augmentation).
-                b = bvh_mod.resample(bvh, fps * ratio)
+                b = resample(bvh, fps * ratio)
                 b.frame_time = 1.0 / fps
             quats, positions = bvh_mod.bvh_to_local(b)
             speech = audio_mod.speech_features(w, sr, acfg, n_frames=quats.shape[0], fps=fps)

@@ -166,7 +166,7 @@ def _check_bvh(path: Path, fps: float, ref: _Skeleton | None, offset_tol: float,
     file_fps = 1.0 / bvh.frame_time
     if abs(file_fps - fps) > _FPS_REL_TOL * fps:
         raise UserError(f"frame rate {file_fps:.3f} fps (Frame Time {bvh.frame_time:g}), expected {fps:g} fps "
-                        f"(resample with `python -m pipeline.motion.bvh IN OUT --fps {fps:g}`)", path)
+                        f"(resample with `python -m pipeline.motion.bvh_cli IN OUT --fps {fps:g}`)", path)
     if not np.all(np.isfinite(motion)):
         frame = int(np.flatnonzero(~np.all(np.isfinite(motion), axis=1))[0])
         raise UserError(f"NaN or infinite channel value in frame {frame}", path)

@@ -14,6 +14,7 @@ import pandas as pd
 
 from pipeline.errors import UserError
 from pipeline.motion import bvh as bvh_mod
+from pipeline.motion.resample import resample
 from pipeline.motion import rotations as rot
 from pipeline.motion.features import extract, output_dim
 from pipeline.motion.kinematics import fk
@@ -74,7 +75,7 @@ def load_motion(path: str | Path, fps: float, feature_cfg: Mapping[str, Any], **
         raise UserError("BVH file not found", path)
     b = bvh_mod.read_bvh(path)
     if abs(b.fps - fps) > 1e-3 * fps:
-        b = bvh_mod.resample(b, fps)
+        b = resample(b, fps)
     if b.n_frames < 4:
         raise UserError(f"clip has {b.n_frames} frames, at least 4 are needed", path)
     quats, local_pos = bvh_mod.bvh_to_local(b)

@@ -98,12 +98,13 @@ def _bvh_seeds() -> tuple[bytes, ...]:
     import tempfile
 
     from pipeline.motion import bvh as bvh_mod
+    from pipeline.motion.bvh_bench import synthetic_bvh
 
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for joints, frames, fps in ((4, 5, 60.0), (6, 3, 120.0)):
             path = Path(tmp) / "seed.bvh"
-            bvh_mod.write_bvh(path, bvh_mod.synthetic_bvh(joints, frames, seed=joints, fps=fps), precision=4)
+            bvh_mod.write_bvh(path, synthetic_bvh(joints, frames, seed=joints, fps=fps), precision=4)
             out.append(path.read_bytes())
     return tuple(out)
 
@@ -122,12 +123,13 @@ def check_bvh(bvh) -> None:
 def read_bvh_case(path: Path) -> None:
     """The BVH tool's path: read, check, convert to local rotations and resample to 60 fps."""
     from pipeline.motion import bvh as bvh_mod
+    from pipeline.motion.resample import resample
 
     bvh = bvh_mod.read_bvh(path)
     check_bvh(bvh)
     quats, positions = bvh_mod.bvh_to_local(bvh)
     _require(bool(np.isfinite(quats).all() and np.isfinite(positions).all()), "non-finite local pose")
-    out = bvh_mod.resample(bvh, 60.0)
+    out = resample(bvh, 60.0)
     check_bvh(out)
 
 

@@ -18,6 +18,7 @@ from pipeline.errors import UserError
 from pipeline.model.zeggs import ZeroEGGS
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.features import extract
+from pipeline.motion.resample import resample
 from pipeline.motion.skeleton import Skeleton
 from pipeline.numerics import smoothstep
 
@@ -85,7 +86,7 @@ def read_motion(path: str | Path, skeleton: Skeleton, fps: float) -> bvh_mod.BVH
     check_skeleton(bvh, skeleton, path)
     if abs(bvh.fps - fps) > 1e-3 * fps:
         log.info("%s: resampling %.3f fps -> %g fps", path, bvh.fps, fps)
-        bvh = bvh_mod.resample(bvh, fps)
+        bvh = resample(bvh, fps)
     return bvh
 
 

@@ -1,4 +1,7 @@
-"""BVH files: a vectorised reader and writer, Euler <-> local quaternions, and frame-rate conversion.
+"""BVH files: the text format (a vectorised reader and writer) and its channels <-> local quaternions.
+
+The number codecs are in `pipeline.motion.decimal_text`, frame-rate conversion in `pipeline.motion.resample`,
+the CLI in `pipeline.motion.bvh_cli` and a random take for tests and benchmarks in `pipeline.motion.bvh_bench`.
 
 Conventions (docs/ARCHITECTURE.md): a joint whose channels read `Zrotation Yrotation Xrotation` has
 R = Rz(z) Ry(y) Rx(x), i.e. scipy `Rotation.from_euler("ZYX", [z, y, x], degrees=True)` (intrinsic,
@@ -7,14 +10,9 @@ has a position channel replaced by that channel's value (as Blender and the ZEGG
 """
 from __future__ import annotations
 
-import argparse
-import functools
 import io
 import logging
 import re
-import statistics
-import tempfile
-import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,10 +20,10 @@ from typing import Sequence
 
 import numpy as np
 
-from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
 from pipeline.motion import rotations as rot
+from pipeline.motion.decimal_text import format_values, parse_decimal_rows
 
 log = logging.getLogger(__name__)
 
@@ -33,12 +31,6 @@ _CHANNEL_RE = re.compile(r"^([XYZ])(position|rotation)$", re.IGNORECASE)
 _MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?(?:\n|$)", re.MULTILINE)
 _FRAMES_RE = re.compile(r"^\s*Frames\s*:\s*(\S+)\s*$")
 _FRAME_TIME_RE = re.compile(r"^\s*Frame\s+Time\s*:\s*(\S+)\s*$")
-# Frame times are usually printed to 5-7 significant digits (".0083333" for 120 fps); a rate within
-# this relative distance of an integer is taken to be that integer, so 120 -> 60 fps hits every
-# second source frame exactly instead of drifting by 4e-6 frames per frame.
-_RATE_SNAP_REL = 1e-4
-# Above this magnitude (after scaling by 10**precision) the integer digit formatter could lose exactness.
-_FAST_FORMAT_LIMIT = 2.0**52
 # Plausible frame times (1 to 10,000 fps; one-pose files often say 1 s). Outside them a header is corrupt,
 # and resampling would divide by an infinite rate (5e-324 s) or make billions of frames (1e300 s).
 _MIN_FRAME_TIME, _MAX_FRAME_TIME = 1e-4, 1.0
@@ -48,7 +40,6 @@ _MAX_ABS_VALUE = 1e9
 # Real skeletons nest a few dozen joints deep (spine, arm, finger chains); the recursive HIERARCHY parser
 # would hit Python's recursion limit near 1000.
 _MAX_DEPTH = 256
-_NEG_ZERO_RE = re.compile(r"(?<![0-9.])-(0(?:\.0*)?)(?=[ \n])")
 
 
 @dataclass
@@ -249,91 +240,6 @@ def _parse_hierarchy(
     )
 
 
-@functools.cache
-def _number_automaton() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """Transition tables of a plain-decimal reader ([+-]digits[.digits]) that consumes two bytes per step.
-
-    Per (state, byte pair): the next state, the factor and addend for the running integer mantissa, and
-    how many decimals the pair adds. States: start, sign, integer digits, lone dot, decimals, done, error.
-    """
-    start, sign, integer, dot0, frac, done, error = range(7)
-    n = 7
-    nxt = np.full((n, 256), error, dtype=np.int64)
-    mul = np.ones((n, 256))
-    add = np.zeros((n, 256))
-    dec = np.zeros((n, 256), dtype=np.int64)
-    digits = np.arange(48, 58)
-    for s in (start, sign, integer, dot0, frac):
-        nxt[s, digits] = integer if s in (start, sign, integer) else frac
-        mul[s, digits] = 10.0
-        add[s, digits] = digits - 48
-        dec[s, digits] = 1 if s in (dot0, frac) else 0
-    nxt[start, [43, 45]] = sign
-    nxt[start, 46] = nxt[sign, 46] = dot0
-    nxt[integer, 46] = frac
-    nxt[integer, :33] = nxt[frac, :33] = done  # bytes <= 32 end a number, as in the tokenizer below
-    nxt[done, :] = done
-    nxt[error, :] = error
-    # compose two steps; a pair is read as a little-endian uint16 (first byte low)
-    s = np.arange(n)[:, None, None]
-    b1 = np.arange(256)[None, :, None]
-    b0 = np.arange(256)[None, None, :]
-    s1 = nxt[s, b0]
-    pair_mul = mul[s, b0] * mul[s1, b1]
-    pair_add = add[s, b0] * mul[s1, b1] + add[s1, b1]
-    pair_dec = (dec[s, b0] + dec[s1, b1]).astype(np.uint8)
-    pair_nxt = nxt[s1, b1].astype(np.uint32) << 16
-    return pair_nxt.ravel(), pair_mul.ravel(), pair_add.ravel(), pair_dec.ravel(), done << 16
-
-
-_POW10 = 10.0 ** np.arange(256)
-
-
-def parse_decimal_rows(body: bytes, n_cols: int) -> np.ndarray | None:
-    """Parse rows of plain decimals (n_cols per non-blank line) exactly as float() would; None if not that.
-
-    Vectorised over all numbers at once: a table-driven automaton advances every number two bytes per
-    step. Mantissas stay below 1e15, so the integer mantissa and the power of ten are exact doubles and
-    one division gives the correctly rounded value. Anything else (exponents, nan, long numbers, a
-    wrong count per line) returns None for the caller's slower general path.
-    """
-    a = np.frombuffer(body, dtype=np.uint8)
-    if a.size == 0 or n_cols <= 0:
-        return None
-    blank = a <= 32
-    edges = np.diff(blank.view(np.int8), prepend=np.int8(1), append=np.int8(1)) != 0
-    bounds = np.flatnonzero(edges)
-    starts, ends = bounds[0::2], bounds[1::2]
-    if starts.size == 0 or starts.size % n_cols:
-        return None
-    per_line = np.diff(np.searchsorted(starts, np.flatnonzero(a == 10)), prepend=0, append=starts.size)
-    if (per_line[per_line > 0] != n_cols).any():
-        return None
-    longest = int((ends - starts).max())
-    if longest > 40:  # keeps the decimals counter far from uint8 wrap-around; such numbers are not plain
-        return None
-    padded = np.concatenate([a, np.full(longest + 3, 32, dtype=np.uint8)])
-    pairs = np.ndarray((padded.size - 1,), dtype="<u2", buffer=padded, strides=(1,))
-    nxt, mul, add, dec, done = _number_automaton()
-    mant = np.zeros(starts.size)
-    decimals = np.zeros(starts.size, dtype=np.uint8)
-    state = np.zeros(starts.size, dtype=np.uint32)
-    pos = starts.copy()
-    for _ in range(longest // 2 + 1):
-        i = state | pairs[pos]
-        pos += 2
-        mant *= mul[i]
-        mant += add[i]
-        decimals += dec[i]
-        state = nxt[i]
-    # 10**k is an exact double only up to k = 22
-    if (state != done).any() or mant.max() >= 1e15 or decimals.max() > 22:
-        return None
-    values = mant / _POW10[decimals]
-    np.negative(values, out=values, where=padded[starts] == 45)
-    return values.reshape(-1, n_cols)
-
-
 def _diagnose_motion(lines: list[str], first_line: int, n_channels: int, n_frames: int, path: Path) -> UserError:
     """Slow path, only on failure: find the first bad line of the MOTION block and say what is wrong."""
     frame = 0
@@ -460,89 +366,6 @@ def read_bvh(path: str | Path) -> BVH:
 # ----------------------------------------------------------------------------------------------- writing
 
 
-def _lut(pad: bool, tail: int, keep: int = 3) -> np.ndarray:
-    """(1000,) uint32: each 0..999 as 3 digit bytes (leading zeros as 0 bytes unless `pad`) plus a `tail` byte.
-
-    0 bytes are dropped after assembly, so a value's text can sit in fixed 4-byte slots. `keep` < 3 keeps only
-    the first `keep` digits (the last group of a precision that is not a multiple of 3), then the tail byte.
-    """
-    n = np.arange(1000)
-    digits = np.stack([n // 100, n // 10 % 10, n % 10], axis=1)
-    chars = (48 + digits).astype(np.uint8)
-    if not pad:
-        chars[:, 0] = np.where(n >= 100, chars[:, 0], 0)
-        chars[:, 1] = np.where(n >= 10, chars[:, 1], 0)
-    out = np.zeros((1000, 4), dtype=np.uint8)
-    out[:, :keep] = chars[:, :keep]
-    out[:, keep] = tail
-    return out.view(np.uint32).ravel()
-
-
-_SPACE, _DOT, _NEWLINE, _MINUS = 32, 46, 10, 45
-_LUT_PAD = _lut(True, 0)
-_LUT_NOPAD = _lut(False, 0)
-_LUT_UNITS = {(pad, tail): _lut(pad, tail) for pad in (False, True) for tail in (_DOT, _SPACE)}
-_LUT_FRAC_LAST = {keep: _lut(True, _SPACE, keep) for keep in (1, 2, 3)}
-_SIGN = np.array([0, _MINUS << 24], dtype="<u4").astype(np.uint32)  # '-' in the slot's last byte
-
-
-def format_values(values: np.ndarray, precision: int = 6) -> bytes:
-    """Rows of numbers as '%.{precision}f' text (but -0 printed as 0), space separated, one row per line.
-
-    Vectorised: every value is laid out in fixed 4-byte slots (sign, groups of three integer digits, groups
-    of three decimals) filled from lookup tables, then the unused 0 bytes are squeezed out in one pass.
-    """
-    values = np.asarray(values, dtype=np.float64)
-    if values.ndim != 2:
-        raise ValueError(f"expected a 2-D array, got shape {values.shape}")
-    n_rows, n_cols = values.shape
-    if values.size == 0:
-        return b"\n" * n_rows
-    if not np.isfinite(values).all():
-        raise ValueError("cannot write non-finite values to a BVH file")
-    scaled = np.rint(values.ravel() * 10.0**precision)
-    if precision > 15 or np.abs(scaled).max() >= _FAST_FORMAT_LIMIT:
-        row = " ".join([f"%.{precision}f"] * n_cols) + "\n"
-        text = (row * n_rows) % tuple(values.ravel().tolist())
-        return _NEG_ZERO_RE.sub(r"\1", text).encode("ascii")
-    ints = scaled.astype(np.int64)
-    mag = np.abs(ints)
-    ipart, fpart = np.divmod(mag, 10**precision)
-    n_int = -(-len(str(int(ipart.max()))) // 3)
-    n_frac = -(-precision // 3)
-    n_slots = 1 + n_int + n_frac
-    # the slot order matches memory order, so the uint32 view reads as text left to right
-    slots = np.empty((mag.size, n_slots), dtype=np.uint32)
-    slots[:, 0] = _SIGN[(ints < 0).view(np.uint8)]
-    units_tail = _DOT if precision else _SPACE
-    rest = ipart
-    for g in range(n_int):  # g = 0 is the units group
-        rest, group = np.divmod(rest, 1000) if g < n_int - 1 else (None, rest)
-        col = n_int - g
-        if g == 0:
-            pad, nopad = _LUT_UNITS[(True, units_tail)], _LUT_UNITS[(False, units_tail)]
-        else:
-            pad, nopad = _LUT_PAD, _LUT_NOPAD
-        if n_int == 1:
-            slots[:, col] = nopad[group]
-        else:
-            higher = ipart >= 1000 ** (g + 1)
-            shown = ipart >= 1000**g if g else np.ones_like(higher)
-            slots[:, col] = np.where(higher, pad[group], np.where(shown, nopad[group], 0))
-    if precision:
-        rest = fpart * 10 ** (3 * n_frac - precision)
-        for i in range(n_frac):  # i = 0 is the last (least significant) group
-            rest, group = np.divmod(rest, 1000) if i < n_frac - 1 else (None, rest)
-            col = n_slots - 1 - i
-            slots[:, col] = _LUT_FRAC_LAST[precision - 3 * (n_frac - 1)][group] if i == 0 else _LUT_PAD[group]
-    out = slots.view(np.uint8).reshape(n_rows, n_cols, 4 * n_slots)
-    # the value separator sits in the last slot, right after the last digit; end each row there instead
-    sep_at = 4 * (n_slots - 1) + (precision - 3 * (n_frac - 1) if precision else 3)
-    out[:, -1, sep_at] = _NEWLINE
-    flat = out.ravel()
-    return flat[flat != 0].tobytes()
-
-
 def _format_frame_time(frame_time: float) -> str:
     # enough digits that 1/120 and 1/60 survive a round trip to ~1e-10, leading zero for strict importers
     s = f"{frame_time:.10f}".rstrip("0")
@@ -641,7 +464,7 @@ def write_bvh(path: str | Path, bvh: BVH, precision: int = 6) -> None:
 # ----------------------------------------------------------------------------------- local quaternions
 
 
-def _rotation_layout(channels: list[list[str]]) -> list[tuple[str, list[int]]]:
+def rotation_layout(channels: list[list[str]]) -> list[tuple[str, list[int]]]:
     """Per joint: its Euler order (rotation axes as written, '' if none) and their motion columns."""
     out = []
     start = 0
@@ -657,12 +480,12 @@ def _rotation_layout(channels: list[list[str]]) -> list[tuple[str, list[int]]]:
     return out
 
 
-def _euler_to_quats(bvh: BVH) -> np.ndarray:
-    """(F, J, 4) w-first local rotations from the rotation channels, one scipy call per Euler order."""
+def channel_quats(bvh: BVH) -> np.ndarray:
+    """(F, J, 4) w-first local rotations from the rotation channels, one conversion per Euler order."""
     F, J = bvh.n_frames, len(bvh.names)
     quats = np.zeros((F, J, 4))
     quats[..., 0] = 1.0
-    layout = _rotation_layout(bvh.channels)
+    layout = rotation_layout(bvh.channels)
     groups: dict[str, list[int]] = {}
     for j, (order, _) in enumerate(layout):
         if order:
@@ -677,7 +500,7 @@ def _euler_to_quats(bvh: BVH) -> np.ndarray:
 def bvh_to_local(bvh: BVH) -> tuple[np.ndarray, np.ndarray]:
     """Local joint rotations (F, J, 4) w-first and local positions (F, J, 3) (OFFSET unless channelled)."""
     F = bvh.n_frames
-    quats = _euler_to_quats(bvh)
+    quats = channel_quats(bvh)
     positions = np.broadcast_to(np.asarray(bvh.offsets, dtype=np.float64), (F, len(bvh.names), 3)).copy()
     start = 0
     for j, chans in enumerate(bvh.channels):
@@ -695,7 +518,7 @@ def _check_order(order: str) -> str:
     return up
 
 
-def _continuous_euler(euler: np.ndarray) -> np.ndarray:
+def continuous_euler(euler: np.ndarray) -> np.ndarray:
     """Unwrap Euler angles along frames (steps of 360 degrees): same rotations, no spins in importers' curves."""
     return np.unwrap(euler, period=360.0, axis=0) if euler.shape[0] > 1 else euler
 
@@ -725,7 +548,7 @@ def local_to_bvh(
     pos_set = {int(j) for j in position_joints}
     rot_names = [f"{a}rotation" for a in order]
     channels = [(["Xposition", "Yposition", "Zposition"] if j in pos_set else []) + rot_names for j in range(J)]
-    euler = _continuous_euler(rot.quat_to_euler(quats, order))  # (F, J, 3)
+    euler = continuous_euler(rot.quat_to_euler(quats, order))  # (F, J, 3)
     blocks = []
     for j in range(J):
         if j in pos_set:
@@ -743,146 +566,3 @@ def local_to_bvh(
     )
 
 
-# --------------------------------------------------------------------------------------- resampling
-
-
-def source_rate(frame_time: float) -> float:
-    """Frame rate of a file, snapped to the integer it was printed from (.0083333 -> 120)."""
-    fps = 1.0 / frame_time
-    nearest = round(fps)
-    return float(nearest) if nearest > 0 and abs(fps - nearest) <= _RATE_SNAP_REL * nearest else fps
-
-
-def resample_times(n_frames: int, src_fps: float, fps: float) -> np.ndarray:
-    """Source-frame coordinates of the output frames: k * src_fps / fps for k = 0 .. floor((F-1) * fps / src_fps)."""
-    if n_frames == 0:
-        return np.zeros(0)
-    ratio = src_fps / fps
-    n_out = int(np.floor((n_frames - 1) / ratio + 1e-9)) + 1
-    return np.minimum(np.arange(n_out) * ratio, n_frames - 1)
-
-
-def resample(bvh: BVH, fps: float) -> BVH:
-    """Resample to `fps`: output frame k is at time k/fps, for every such time within the take.
-
-    The take's duration (F-1) * frame_time is kept (the output has floor(duration * fps) + 1 frames, the
-    last one at or before the source's last frame). Rotations are slerped on sign-continuous quaternions
-    and re-expressed in each joint's own Euler order; positions and joints with fewer than three rotation
-    channels are interpolated linearly. The source rate is snapped to an integer when the frame time was
-    printed short (see `source_rate`).
-    """
-    if not (np.isfinite(fps) and fps > 0):
-        raise UserError(f"frame rate must be positive, got {fps}")
-    src_fps = source_rate(bvh.frame_time)
-    s = resample_times(bvh.n_frames, src_fps, fps)
-    F = bvh.n_frames
-    if F < 2:
-        motion = bvh.motion[: len(s)].copy()
-    else:
-        i0 = np.minimum(np.floor(s).astype(np.int64), F - 2)
-        t = (s - i0)[:, None]
-        layout = _rotation_layout(bvh.channels)
-        full = [j for j, (order, _) in enumerate(layout) if len(order) == 3]
-        partial = [c for order, cols in layout if 0 < len(order) < 3 for c in cols]
-        m = bvh.motion.copy()
-        # one- or two-axis joints are interpolated per angle: unwrap so 179 -> -179 goes the short way
-        m[:, partial] = np.unwrap(m[:, partial], period=360.0, axis=0)
-        motion = m[i0] * (1.0 - t) + m[i0 + 1] * t
-        if full:
-            quats = rot.quat_unroll(_euler_to_quats(bvh)[:, full], axis=0)
-            q = rot.quat_slerp(quats[i0], quats[i0 + 1], t[:, :, None])
-            for order in {layout[j][0] for j in full}:
-                sel = [k for k, j in enumerate(full) if layout[j][0] == order]
-                cols = np.array([layout[full[k]][1] for k in sel])
-                motion[:, cols] = _continuous_euler(rot.quat_to_euler(q[:, sel], order))
-    return BVH(
-        names=list(bvh.names),
-        parents=bvh.parents.copy(),
-        offsets=bvh.offsets.copy(),
-        channels=[list(c) for c in bvh.channels],
-        end_sites={k: v.copy() for k, v in bvh.end_sites.items()},
-        frame_time=1.0 / fps,
-        motion=motion,
-    )
-
-
-# ---------------------------------------------------------------------------------------- benchmark
-
-
-def synthetic_bvh(n_joints: int = 75, n_frames: int = 10_000, seed: int = 0, fps: float = 60.0) -> BVH:
-    """A random tree skeleton in the ZEGGS channel layout with smooth random motion (for benchmarks and tests)."""
-    rng = np.random.default_rng(seed)
-    parents = np.full(n_joints, -1, dtype=np.int64)
-    for j in range(1, n_joints):
-        parents[j] = rng.integers(max(0, j - 4), j)
-    # make the order depth-first: reorder by a DFS over the random tree
-    children = [[] for _ in range(n_joints)]
-    for j in range(1, n_joints):
-        children[parents[j]].append(j)
-    order, stack = [], [0]
-    while stack:
-        j = stack.pop()
-        order.append(j)
-        stack.extend(reversed(children[j]))
-    new_index = np.empty(n_joints, dtype=np.int64)
-    new_index[order] = np.arange(n_joints)
-    parents = np.array([-1] + [new_index[parents[j]] for j in order[1:]], dtype=np.int64)
-    offsets = rng.normal(0.0, 10.0, (n_joints, 3))
-    t = np.arange(n_frames)[:, None] / fps
-    freq = rng.uniform(0.1, 2.0, (1, n_joints * 3))
-    phase = rng.uniform(0, 2 * np.pi, (1, n_joints * 3))
-    euler = 60.0 * np.sin(2 * np.pi * freq * t + phase)
-    root = np.cumsum(rng.normal(0, 0.5, (n_frames, 3)), axis=0) + [0.0, 90.0, 0.0]
-    channels = [["Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"]] + [
-        ["Zrotation", "Yrotation", "Xrotation"] for _ in range(n_joints - 1)
-    ]
-    motion = np.concatenate([root, euler], axis=1)
-    leaves = [j for j in range(n_joints) if not children[order[j]]]
-    end_sites = {j: rng.normal(0.0, 5.0, 3) for j in leaves}
-    return BVH([f"Joint{j}" for j in range(n_joints)], parents, offsets, channels, end_sites, 1.0 / fps, motion)
-
-
-def benchmark_io(n_joints: int = 75, n_frames: int = 10_000, repeats: int = 5, seed: int = 0) -> dict[str, float]:
-    """Median wall-clock seconds of write_bvh and read_bvh on a synthetic file: {'bvh_write_s', 'bvh_read_s'}."""
-    bvh = synthetic_bvh(n_joints, n_frames, seed)
-    writes, reads = [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "bench.bvh"
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            write_bvh(path, bvh)
-            t1 = time.perf_counter()
-            read_bvh(path)
-            t2 = time.perf_counter()
-            writes.append(t1 - t0)
-            reads.append(t2 - t1)
-    return {"bvh_read_s": statistics.median(reads), "bvh_write_s": statistics.median(writes)}
-
-
-# ---------------------------------------------------------------------------------------------- CLI
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """Read a BVH, optionally resample it to --fps, and write it back."""
-    parser = argparse.ArgumentParser(prog="python -m pipeline.motion.bvh", description=main.__doc__)
-    parser.add_argument("input", type=Path, help="BVH file to read")
-    parser.add_argument("output", type=Path, help="BVH file to write")
-    parser.add_argument("--fps", type=float, default=None, help="resample to this frame rate")
-    parser.add_argument("--precision", type=int, default=6, help="decimals of the channel values (default 6)")
-    args = parser.parse_args(argv)
-    if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
-        raise UserError(f"--fps must be a positive number, got {args.fps}")
-    if not 0 <= args.precision <= 15:
-        raise UserError(f"--precision must be 0..15, got {args.precision}")
-    bvh = read_bvh(args.input)
-    log.info("read %s: %d joints, %d frames at %.3f fps", args.input, len(bvh.names), bvh.n_frames, bvh.fps)
-    if args.fps is not None:
-        bvh = resample(bvh, args.fps)
-        log.info("resampled to %d frames at %g fps", bvh.n_frames, args.fps)
-    write_bvh(args.output, bvh, args.precision)
-    log.info("wrote %s", args.output)
-
-
-if __name__ == "__main__":
-    main()

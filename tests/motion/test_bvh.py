@@ -1,12 +1,10 @@
-"""BVH reader/writer, Euler <-> quaternion conversion, resampling and CLI.
+"""BVH reader/writer and the channels <-> local quaternions mapping.
 
 The independent reference is `bvhtoolbox` (a pure-Python parser from PyPI): every file we write must be
 read identically by it, and we must read the real CMU files exactly as it does.
 """
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -17,17 +15,13 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from pipeline.errors import UserError
+from pipeline.motion.bvh_bench import synthetic_bvh
+from pipeline.motion.resample import source_rate
 from pipeline.motion.bvh import (
     BVH,
     bvh_to_local,
-    format_values,
     local_to_bvh,
-    parse_decimal_rows,
     read_bvh,
-    resample,
-    resample_times,
-    source_rate,
-    synthetic_bvh,
     write_bvh,
 )
 
@@ -239,56 +233,6 @@ def test_bvhtoolbox_reads_our_files_identically(tmp_path, bvh):
     assert abs(ref["frame_time"] - bvh.frame_time) < 1e-10
     if bvh.n_frames and bvh.motion.shape[1]:
         np.testing.assert_array_equal(ref["motion"], bvh.motion)
-
-
-def test_format_values_matches_printf():
-    rng = np.random.default_rng(3)
-    x = rng.normal(0, 100, (50, 17)) * rng.choice([1e-4, 1, 1e3, 1e7], (50, 17))
-    x[0, :6] = [0.0, 1.0, -1.0, 999.9999996, -0.0000004, 123456789.25]
-    x[1, :3] = [1e16, -3e17, 5e-7]  # beyond the integer fast path: printf fallback
-    for precision in range(0, 10):
-        ours = format_values(x, precision).decode().split("\n")
-        for row, line in zip(x, ours):
-            ref = [f"%.{precision}f" % v for v in row]
-            ref = [r[1:] if r.startswith("-") and float(r) == 0 else r for r in ref]  # we print -0 as 0
-            assert line.split(" ") == ref
-    assert format_values(np.zeros((2, 0))) == b"\n\n"
-
-
-def test_format_values_fast_path_equals_printf_exactly():
-    # values on a 1e-3 grid have no half-way ties, so rounding cannot differ from printf's
-    x = np.random.default_rng(4).integers(-10**7, 10**7, (200, 30)) / 1000.0
-    assert format_values(x, 6).decode() == "".join(" ".join("%.6f" % v for v in r) + "\n" for r in x)
-
-
-# <= 15 digits
-PLAIN_DECIMAL = st.from_regex(r"\A[+-]?[0-9]{1,8}(\.[0-9]{0,7})?\Z") | st.from_regex(r"\A[+-]?\.[0-9]{1,9}\Z")
-
-
-@settings(max_examples=150, deadline=None)
-@given(
-    rows=st.integers(1, 4).flatmap(
-        lambda c: st.lists(st.lists(PLAIN_DECIMAL, min_size=c, max_size=c), min_size=1, max_size=5)),
-    sep=st.sampled_from([" ", "  ", "\t", " \t "]),
-    eol=st.sampled_from(["\n", "\r\n", " \n", "\n\n"]),
-    final=st.booleans(),
-)
-def test_fast_number_parser_agrees_with_float(rows, sep, eol, final):
-    text = eol.join(sep.join(r) for r in rows) + (eol if final else "")
-    got = parse_decimal_rows(text.encode(), len(rows[0]))
-    want = np.array([[float(v) for v in r] for r in rows])
-    assert got is not None
-    np.testing.assert_array_equal(got, want)
-    assert np.array_equal(np.signbit(got), np.signbit(want))  # -0 stays -0, as float() reads it
-
-
-@pytest.mark.parametrize(
-    "text",
-    ["1e5 1 2", "nan 1 2", "- 1 2", ". 1 2", "-. 1 2", "1.2.3 1 2", "--1 1 2", "1- 1 2", "0x10 1 2", "1 2",
-     "1 2 3 4", "1234567890123456 1 2", "0.00000000000000000000001 1 2", "1 2 3\n4 5"],
-)
-def test_fast_number_parser_declines_what_it_cannot_read_exactly(text):
-    assert parse_decimal_rows(text.encode(), 3) is None
 
 
 def test_reader_falls_back_for_exponents(tmp_path):
@@ -536,113 +480,6 @@ def test_local_to_bvh_default_layout_is_zeggs():
                      order="ZYZ")
 
 
-# -------------------------------------------------------------------------------------- resampling
-
-
-def test_resample_real_120_to_60_keeps_every_second_frame(realdata_dir, tmp_path):
-    src = read_bvh(realdata_dir / "bvh" / "cmu_cgspeed" / "01_01.bvh")
-    out = resample(src, 60)
-    assert out.n_frames == (src.n_frames - 1) // 2 + 1
-    assert out.channels == src.channels and out.names == src.names
-    path = tmp_path / "60.bvh"
-    write_bvh(path, out)
-    back = read_bvh(path)
-    assert abs(back.frame_time - 1 / 60) < 1e-10
-    q_src, p_src = bvh_to_local(src)
-    q_out, p_out = bvh_to_local(back)
-    # 6 printed decimals of each Euler angle: at most ~3 * 0.5e-6 degrees of rotation
-    assert rotation_angle_deg(q_src[::2], q_out).max() < 2e-6
-    assert np.abs(p_src[::2] - p_out).max() <= HALF_ULP_6
-
-
-def _constant_velocity_take(fps: float, n_frames: int, order: str):
-    """A joint turning at a constant angular velocity about a tilted axis, from a tilted start pose."""
-    axis = np.array([0.3, 0.8, -0.5]) / np.linalg.norm([0.3, 0.8, -0.5])
-    omega = 170.0  # deg/s; crosses the +-180 degree Euler wrap several times
-    start = Rotation.from_euler("XYZ", [20, -35, 50], degrees=True)
-
-    def at(t):
-        return start * Rotation.from_rotvec(np.radians(omega) * np.asarray(t)[:, None] * axis)
-
-    times = np.arange(n_frames) / fps
-    euler = at(times).as_euler(order, degrees=True)
-    root_pos = np.stack([10 * times, 90 + 0 * times, -3 * times], axis=1)  # linear: exact under lerp
-    channels = [["Xposition", "Yposition", "Zposition"] + [f"{a}rotation" for a in order]]
-    bvh = BVH(["Hips"], np.array([-1]), np.zeros((1, 3)), channels, {}, 1 / fps, np.concatenate([root_pos, euler], 1))
-    return bvh, at
-
-
-def test_resample_constant_angular_velocity_is_exact_at_non_integer_ratio():
-    bvh, at = _constant_velocity_take(30.0, 91, "YXZ")
-    out = resample(bvh, 47.0)
-    duration = 90 / 30.0
-    assert out.n_frames == int(np.floor(duration * 47.0 + 1e-9)) + 1 == 142
-    assert abs(out.frame_time - 1 / 47) < 1e-15
-    assert out.channels == bvh.channels  # output Euler in the joint's own order
-    t = np.arange(out.n_frames) / 47.0
-    want = at(t).as_quat(scalar_first=True)
-    got, pos = bvh_to_local(out)
-    assert rotation_angle_deg(got[:, 0], want).max() < 1e-8
-    np.testing.assert_allclose(pos[:, 0], np.stack([10 * t, 90 + 0 * t, -3 * t], 1), atol=1e-9)
-    # the test can tell: interpolating the Euler angles linearly misses by whole degrees
-    s = t * 30.0
-    i0 = np.minimum(np.floor(s).astype(int), bvh.n_frames - 2)
-    w = (s - i0)[:, None]
-    lin = bvh.motion[i0, 3:] * (1 - w) + bvh.motion[i0 + 1, 3:] * w
-    lin_q = Rotation.from_euler("YXZ", lin, degrees=True).as_quat(scalar_first=True)
-    assert rotation_angle_deg(lin_q, want).max() > 1.0
-
-
-def test_resample_same_rate_is_identity_and_times_are_documented():
-    bvh = synthetic_bvh(6, 40, seed=2, fps=60.0)
-    same = resample(bvh, 60.0)
-    q0, p0 = bvh_to_local(bvh)
-    q1, p1 = bvh_to_local(same)
-    assert rotation_angle_deg(q0, q1).max() < 1e-8
-    np.testing.assert_allclose(p0, p1, atol=1e-12)
-    np.testing.assert_allclose(resample_times(5, 120.0, 50.0), [0, 2.4])
-    assert len(resample_times(1, 30.0, 60.0)) == 1 and len(resample_times(0, 30.0, 60.0)) == 0
-    assert resample(bvh, 0.9 * 60).n_frames == int(np.floor(39 * 0.9 + 1e-9)) + 1
-    with pytest.raises(UserError):
-        resample(bvh, 0.0)
-
-
-# --------------------------------------------------------------------------------------------- CLI
-
-
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pipeline.motion.bvh", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=60)
-
-
-def test_cli_round_trip_and_resample(tmp_path):
-    src = synthetic_bvh(8, 25, seed=1, fps=120.0)
-    inp = tmp_path / "in.bvh"
-    write_bvh(inp, src)
-    out = tmp_path / "out.bvh"
-    res = _cli(str(inp), str(out))
-    assert res.returncode == 0, res.stderr
-    assert out.read_bytes() == inp.read_bytes()
-    out60 = tmp_path / "out60.bvh"
-    res = _cli(str(inp), str(out60), "--fps", "60")
-    assert res.returncode == 0, res.stderr
-    b = read_bvh(out60)
-    assert b.n_frames == 13 and abs(b.frame_time - 1 / 60) < 1e-10
-
-
-def test_cli_bad_input_one_line_exit_2_no_output(tmp_path):
-    inp = tmp_path / "bad.bvh"
-    inp.write_text(_mutate("nan"))
-    out = tmp_path / "out" / "out.bvh"
-    res = _cli(str(inp), str(out))
-    assert res.returncode == 2
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and "bad.bvh" in lines[0] and "non-finite" in lines[0]
-    assert "Traceback" not in res.stderr
-    assert not out.exists()
-    assert not out.parent.exists() or list(out.parent.iterdir()) == []
-
-
 def test_written_euler_curves_are_continuous():
     # a steady turn through +-180 degrees: principal-range Euler angles would jump by 360
     t = np.arange(100) / 60.0
@@ -654,12 +491,3 @@ def test_written_euler_curves_are_continuous():
     assert np.abs(np.diff(b.motion[:, 3:], axis=0)).max() < 30.0
     q, _ = bvh_to_local(b)
     assert rotation_angle_deg(q, quats).max() < 1e-7
-
-
-def test_resample_single_axis_joint_takes_the_short_way():
-    channels = [["Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"], ["Yrotation"]]
-    motion = np.array([[0, 0, 0, 0, 0, 0, 170.0], [0, 0, 0, 0, 0, 0, -170.0], [0, 0, 0, 0, 0, 0, -150.0]])
-    b = BVH(["Hips", "Head"], np.array([-1, 0]), np.zeros((2, 3)), channels, {}, 1 / 30, motion)
-    out = resample(b, 60)
-    assert out.n_frames == 5
-    np.testing.assert_allclose(np.mod(out.motion[:, 6], 360), [170, 180, 190, 200, 210])

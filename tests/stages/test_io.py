@@ -213,12 +213,13 @@ def _fill(folder: Path) -> None:
 
 def _bvh_tool(src: Path, dst: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "pipeline.motion.bvh", str(src), str(dst)], env=env,
+    return subprocess.run([sys.executable, "-m", "pipeline.motion.bvh_cli", str(src), str(dst)], env=env,
                           capture_output=True, text=True, timeout=120)
 
 
 def _sample_bvh(path: Path) -> None:
-    from pipeline.motion.bvh import synthetic_bvh, write_bvh
+    from pipeline.motion.bvh import write_bvh
+    from pipeline.motion.bvh_bench import synthetic_bvh
 
     write_bvh(path, synthetic_bvh(8, 400, seed=3))
 
