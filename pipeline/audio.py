@@ -1,6 +1,6 @@
 """Speech audio: loading any common file, loudness normalisation, and the 81 per-frame speech features.
 
-The features follow the authors' released pipeline (DESIGN.md section 2), so that their trained speech
+The features follow the authors' released pipeline (docs/features.md), so that their trained speech
 encoder and normalisation statistics apply to ours:
 
 1. mono at ``cfg.sample_rate`` (soxr resampling), loudness normalised to ``cfg.loudness_lufs`` (BS.1770);

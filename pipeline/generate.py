@@ -194,8 +194,8 @@ class Generator:
     def start_state(self, spec: str, posteriors: Sequence[Posterior]) -> tuple[np.ndarray, np.ndarray | None]:
         """Raw first pose y and the gaze of the clip it comes from (None for the mean pose).
 
-        The gaze is that clip's target facing point (the median look-at point over its frames, DESIGN.md
-        section 2) in the root space of the first pose's frame, which is where generation starts.
+        The gaze is that clip's target facing point (the median look-at point over its frames,
+        docs/features.md) in the root space of the first pose's frame, which is where generation starts.
         """
         spec = str(spec)
         y = self.model.layout.output_dim

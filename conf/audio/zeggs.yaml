@@ -1,4 +1,4 @@
-# Speech features as the authors computed them (DESIGN.md section 2).
+# Speech features as the authors computed them (docs/features.md).
 sample_rate: 16000
 loudness_lufs: -20.0
 n_fft: 800

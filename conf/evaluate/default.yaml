@@ -3,7 +3,7 @@
 sets: [heldout, unseen]          # output sets under paths.outputs, each with a manifest.csv
 heldout_set: heldout             # the set whose style following is scored (style_corr_*)
 unseen_set: unseen               # the set scored for the unseen style (oration_*)
-# Refuse to score a clip generated from the example's own first frame (DESIGN.md section 9): the manifest's
+# Refuse to score a clip generated from the example's own first frame (docs/findings.md): the manifest's
 # first_pose column must read `mean` when present; without the column a warning is logged.
 require_mean_first_pose: true
 fd:

@@ -12,7 +12,7 @@ generate:
   first_pose: example            # the style example's first frame (the authors' default first pose)
   blend_in_seconds: 0.0          # no fade from the first pose: the network's own first frames
   gaze_target: first_pose        # the median look-at point of the first-pose clip (the authors' generate.py)
-  blend_seconds: 0.0             # transitions switch style at once, piecewise over time (DESIGN.md section 5)
+  blend_seconds: 0.0             # transitions switch style at once, piecewise over time (docs/authors.md, "Generation")
   stage:
     first_pose: example          # evaluation clips start from their style example's first frame, as the authors'
 evaluate:

@@ -14,7 +14,7 @@ seed: 1234
 samples: 1             # sample k uses seed + k; with more than one, `_k` is added to the file names
 first_pose: example    # example (the first style clip's first frame) | mean (training mean pose) | a BVH path
 blend_in_seconds: 0.3  # fade out the jump from the first pose to the first generated frame over this (0: off)
-# Where the character looks (the decoder's gaze input, DESIGN.md section 2): `ahead` = a point
+# Where the character looks (the decoder's gaze input, docs/features.md): `ahead` = a point
 # features.gaze_distance straight ahead of the start; `first_pose` = the median look-at point of the clip that
 # gives the first pose, as the authors' generation (straight ahead for the mean pose). Not in the paper.
 gaze_target: ahead
@@ -26,7 +26,7 @@ labels: null           # style-label table (default: style_labels.npz beside the
 out: null              # output BVH; the WAV and the style embedding (.npy) are written beside it
 batch: null            # CSV of jobs (columns of the authors' test__evaluation_example_based.csv)
 out_dir: null          # folder for batch outputs (default: the CSV's folder)
-min_style_frames: 128  # shorter examples miss slow style properties (DESIGN.md section 9)
+min_style_frames: 128  # shorter examples miss slow style properties (docs/findings.md)
 chunk_frames: 512      # frames per chunk of speech encoding and pose decoding (bounds memory)
 precision: fp32        # weights of the per-frame recurrent matmuls: fp32 | bf16 | int8 (see benchmarks/generate.py)
 precision_digits: 6    # decimals in the output BVH
@@ -38,7 +38,7 @@ label_window: 512      # frames per training window when building the label tabl
 stage:
   seeds: 2             # seeds per (take, style example): seed, seed + 1, ...
   temperature: 1.0
-  first_pose: mean     # evaluation starts every take from the training mean pose (DESIGN.md section 9)
+  first_pose: mean     # evaluation starts every take from the training mean pose (docs/findings.md)
   style_max_frames: 1200  # longer style takes are cut to their central window (attention is quadratic)
   sets:
     heldout:

@@ -1,4 +1,4 @@
-# ZeroEGGS v1 network (DESIGN.md section 3): 25,543,147 parameters for the 75-joint skeleton.
+# ZeroEGGS v1 network (docs/authors.md, "Network"): 25,543,147 parameters for the 75-joint skeleton.
 # n_joints and audio_dim set the pose (15J+9 in, 15J+6 out) and audio sizes for `pipeline.summary`;
 # training takes both from the features it reads (skeleton.json, audio.npy).
 n_joints: 75
@@ -15,7 +15,7 @@ style:
   conv_dropout: 0.2
   attn_dropout: 0.1
   kernel_size: 3
-  gaze_zero: raw       # the authors' order: raw gaze set to 0, then normalised (DESIGN.md section 2)
+  gaze_zero: raw       # the authors' order: raw gaze set to 0, then normalised (docs/features.md)
 generator:
   hidden_dim: 1024     # GRU state
   layers: 2

@@ -12,7 +12,7 @@ window: 64                        # target window, frames
 style_min: 128                    # style example length: even, uniform in [style_min, style_max], per batch
 style_max: 192
 speed_aug: 0.1                    # one speed factor per batch, uniform in [1 - a, 1 + a]
-other_start_prob: 0.5             # first pose from another take (DESIGN.md section 9: posture shortcut)
+other_start_prob: 0.5             # first pose from another take (docs/findings.md: posture shortcut)
 temperature: 1.0                  # scale on sigma when drawing the training embedding
 optimizer:
   lr: 1.0e-3
@@ -20,13 +20,13 @@ optimizer:
 lr_decay: 0.995                   # lr x lr_decay every lr_decay_every iterations
 lr_decay_every: 100
 loss:
-  # DESIGN.md section 4 (the authors' weights); total = (sum of weighted terms + KL + std term) / divisor
+  # docs/authors.md, "Training" (the authors' weights); total = (sum of weighted terms + KL + std term) / divisor
   weights: {root_pos: 0.1, root_rot: 10.0, root_vel: 0.1, root_vrt: 5.0, lpos: 15.0, lrot: 15.0, lvel: 10.0,
             lvrt: 7.0, cpos: 0.1, crot: 3.0, cvel: 0.06, cvrt: 1.25, ldvl: 7.0, ldvt: 8.0, cdvl: 0.06,
             cdvt: 1.25, gaze: 10.0}
   divisor: 18.0
   # Weight of the per-window std-matching term (0 disables it). It is divided by `divisor` like the
-  # other terms: 18 weighs it 1.0 on the scale of the final loss, as in DESIGN.md section 9. At 1.0 it
+  # other terms: 18 weighs it 1.0 on the scale of the final loss, as in docs/findings.md. At 1.0 it
   # contributed 1.4% of the loss, stayed flat in training, and sway following reached only 0.33.
   std_match: 18.0
   # How the std term averages its per-dim errors: dims (all 1131 dims alike) or blocks (within each pose block,

@@ -1,4 +1,4 @@
-# The paper's training setting (section 4; DESIGN.md section 4): RAdam 1e-4, x0.995 every 1000 iterations,
+# The paper's training setting (section 4; docs/authors.md, "Training"): RAdam 1e-4, x0.995 every 1000 iterations,
 # batch 32 x 256 frames, style examples of 256-512 frames, +-10 % speed per batch, 120k iterations.
 features_dir: ${paths.processed}/features
 out_dir: ${paths.models}

@@ -1,5 +1,5 @@
 """The `features` stage: mirror and speed-augment every take, extract pose and speech features, and
-compute normalisation statistics on the training split (DESIGN.md section 2).
+compute normalisation statistics on the training split (docs/features.md).
 
 Outputs (compact .npy arrays and CSV/JSON, no pickles) in `<paths.processed>/features/`:
 anim.npy (N, 1134) float32, audio.npy (N, 81) float32, root_pos.npy (N, 3), root_rot.npy (N, 4),
@@ -160,7 +160,7 @@ def compute_stats(
     anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5,
     chunk: int = 65536, audio_std: str = "pooled",
 ) -> dict[str, np.ndarray]:
-    """Normalisation statistics over the masked frames (DESIGN.md section 2).
+    """Normalisation statistics over the masked frames (docs/features.md).
 
     Input: per-dimension mean, one std per block over all of the block's values, centred on the block's
     overall mean: that is how the authors' released statistics are made (their lpos std equals the

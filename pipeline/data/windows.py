@@ -1,11 +1,11 @@
 """Training windows from the features stage: target windows, style examples and speed augmentation.
 
-Sampling rules (paper section 4, DESIGN.md section 4): a target window of `window` frames from one clip
+Sampling rules (paper section 4, docs/authors.md, "Training"): a target window of `window` frames from one clip
 (a take, mirrored or not), uniformly over all valid positions; a style example from the same clip, of
 even length drawn in [style_min, style_max] (once per batch), containing the target window and never
 crossing the clip's ends; one speed factor per batch, uniform in [1 - speed_aug, 1 + speed_aug], applied
 by resampling motion and audio features in time (velocities scaled with it); and, with probability
-`other_start_prob`, a first pose taken from another take (DESIGN.md section 9, against the posture
+`other_start_prob`, a first pose taken from another take (docs/findings.md, against the posture
 shortcut). All draws come from the numpy Generator passed in.
 """
 from __future__ import annotations

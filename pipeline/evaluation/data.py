@@ -69,7 +69,7 @@ class Motion:
 
 
 def load_motion(path: str | Path, fps: float, feature_cfg: Mapping[str, Any], **info: Any) -> Motion:
-    """Read a BVH (resampled to `fps` if needed) into global positions and the pose state y of DESIGN.md section 2."""
+    """Read a BVH (resampled to `fps` if needed) into global positions and the pose state y of docs/features.md."""
     path = Path(path)
     if not path.exists():
         raise UserError("BVH file not found", path)
@@ -204,7 +204,7 @@ def _frame_range(value: str, path: Path) -> tuple[int, int] | None:
 
 
 def check_first_pose(manifest: pd.DataFrame, path: Path, require_mean: bool) -> None:
-    """Refuse clips generated from the example's own first frame: they hide the posture shortcut (DESIGN.md §9)."""
+    """Refuse clips generated from the example's own first frame: they hide the posture shortcut (docs/findings.md)."""
     if "first_pose" not in manifest:
         log.warning("%s: no first_pose column; assuming every clip started from the mean pose", path)
         return

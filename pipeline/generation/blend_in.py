@@ -1,6 +1,6 @@
 """Blend-in from the given first pose: removes the one-frame jump to the model's first generated frame.
 
-The decoder is trained with windows that start from another take's pose (DESIGN.md section 9), and its
+The decoder is trained with windows that start from another take's pose (docs/findings.md), and its
 L1 terms cost the same whether it reaches the target posture in one frame or in twenty, so it jumps there on
 frame 1 (up to 36 cm for a wrist from the mean pose). The jump is a pop on screen and dominates acceleration,
 jerk and kinetic-feature statistics. As in inertialization ("dead blending"), the offset between frame 0 and

@@ -8,7 +8,7 @@
 - unseen: the `no_oration` model; every held-out take of the unseen style (Speech, the paper's
   Oration) with (a) its own motion and (b) another take of that style: none was seen in training.
 
-Every take starts from the training mean pose (DESIGN.md section 9: starting from the example's own
+Every take starts from the training mean pose (docs/findings.md: starting from the example's own
 first frame would hide a decoder that ignores the style). Outputs go to `<paths.outputs>/<set>/`
 (BVH + WAV + embedding .npy per take) with `manifest.csv`, written atomically.
 """

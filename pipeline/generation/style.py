@@ -2,7 +2,7 @@
 over time, PCA directions, and the style-label table (label -> mean posterior over training clips).
 
 Temperature scales the posterior's sigma (0 = the mean embedding mu; larger = more random), the
-opposite of the authors' code, which divides by it (DESIGN.md section 3).
+opposite of the authors' code, which divides by it (docs/authors.md, "Network").
 """
 from __future__ import annotations
 
@@ -231,7 +231,7 @@ def build_label_table(model: ZeroEGGS, anim: np.ndarray, clips, window: int, bat
         raise UserError(f"no training clip is {window} frames long: cannot build style labels")
     mu, logvar = encode_examples(model, windows, batch)
     labels_arr = np.array(labels)
-    names = sorted(set(labels))  # sorted, not set order: stable across runs (DESIGN.md section 6)
+    names = sorted(set(labels))  # sorted, not set order: stable across runs (docs/authors.md, "Defects we keep out")
     mean_mu = np.stack([mu[labels_arr == n].mean(axis=0) for n in names])
     mean_lv = np.stack([np.log(np.exp(logvar[labels_arr == n]).mean(axis=0)) for n in names])
     return LabelTable(names, mean_mu, mean_lv, mu, labels_arr)

@@ -98,7 +98,7 @@ def read_checkpoint(path: str | Path) -> AuthorsCheckpoint:
     raise UserError(f"expected a pickled module or a state dict, found {type(obj).__name__}", path)
 
 
-# Authors' key prefix -> ours, per module (DESIGN.md section 3 and the authors' module attribute names).
+# Authors' key prefix -> ours, per module (docs/authors.md, "Network" and the authors' module attribute names).
 SPEECH_KEYS = {
     "layer0.": "frame_conv.",
     "layer1.": "context_conv.",

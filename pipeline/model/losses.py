@@ -1,6 +1,6 @@
-"""Training loss of DESIGN.md section 4: 17 weighted L1 terms over the root, local, character-space
+"""Training loss of docs/authors.md, "Training": 17 weighted L1 terms over the root, local, character-space
 (differentiable FK), finite-difference and facing quantities, the VAE's KL with logistic annealing, and
-an optional per-window standard-deviation matching term (DESIGN.md section 9).
+an optional per-window standard-deviation matching term (docs/findings.md).
 
 As in the authors' implementation, the Hips' local transform is moved into world space through the root
 before the "local" position/velocity terms and FK, so the character-space quantities are world-space;

@@ -1,8 +1,8 @@
 """The authors' released model folder -> one of our checkpoints (`python -m pipeline.model.importer`).
 
-A release (DESIGN.md section 3) holds `saved_models/{speech_encoder,decoder,style_encoder}.pt` (whole pickled
-modules, read by `pipeline.model.importer` without running any pickled code), `options.json` (layer sizes)
-and `processed_v1/{stats.npz,data_definition.json}` (normalisation statistics; joint names, parents, dt).
+A release (docs/authors.md, "Released checkpoints") holds `saved_models/{speech_encoder,decoder,style_encoder}.pt`
+(whole pickled modules, read by `pipeline.model.importer` without running any pickled code), `options.json`
+(layer sizes) and `processed_v1/{stats.npz,data_definition.json}` (normalisation statistics; joint names, parents, dt).
 The result is a checkpoint as pipeline.train writes it for generation: `model` (state dict, statistics
 included), `model_cfg` (conf/model/zeggs.yaml with the release's sizes) and `skeleton`.
 
@@ -109,7 +109,7 @@ def model_config(opts: Mapping, paths: Mapping[str, Path], ckpts: Mapping[str, i
     cfg["style"].update(hidden_dim=int(_get(st, "nhidden", src)),
                         embedding_dim=int(_get(st, "style_encoding_size", src)),
                         kernel_size=shape(style_sd, "encoder.convs.0.conv.weight", "style")[-1],
-                        gaze_zero="raw")  # the authors zero the raw gaze, then normalise (DESIGN.md section 2)
+                        gaze_zero="raw")  # the authors zero the raw gaze, then normalise (docs/features.md)
     attn = ckpts["style"].modules.get("encoder.blocks.0.attention.multi_head_attention")
     if attn is not None and "num_heads" in attn[1]:
         cfg["style"]["heads"] = int(attn[1]["num_heads"])

@@ -1,6 +1,6 @@
 """Speech encoder: per-frame audio features (B, T, 81) -> speech embedding sequence (B, T, D_s).
 
-Layer order (DESIGN.md section 3): Conv1d k1 -> ELU -> dropout; Conv1d k31 with replicate "same" padding
+Layer order (docs/authors.md, "Network"): Conv1d k1 -> ELU -> dropout; Conv1d k31 with replicate "same" padding
 -> ELU -> dropout; Linear -> ELU. The wide kernel sees (k - 1) / 2 frames each side (15 frames, 0.25 s at
 60 fps, for k = 31).
 """

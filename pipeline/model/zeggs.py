@@ -2,7 +2,7 @@
 update-character-state block.
 
 Inputs and outputs are raw (unnormalised) features; the normalisation statistics the model was trained
-with are buffers, so a checkpoint is self-contained. Pose layout (DESIGN.md section 2): the pose state y
+with are buffers, so a checkpoint is self-contained. Pose layout (docs/features.md): the pose state y
 (15J+6 dims) is root_vel | root_vrt | lpos | ltxy | lvel | lvrt; the decoder input adds the 3-d gaze
 (target facing point in the current root space).
 """
@@ -54,7 +54,7 @@ def integrate_root(root_pos: torch.Tensor, root_rot: torch.Tensor, root_vel: tor
                    root_vrt: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Advance the root one frame; the velocities are expressed in the previous frame's root space.
 
-    The character root turns about the vertical only (it is a ground projection, DESIGN.md section 2), so
+    The character root turns about the vertical only (it is a ground projection, docs/features.md), so
     its rotation advances by the yaw rate root_vrt[..., 1] (tilt components are ignored, as in
     `pipeline.motion.features.integrate_root`).
     """
@@ -98,7 +98,7 @@ class ZeroEGGS(nn.Module):
         self.dt = dt
         self.speech_encoder = SpeechEncoder(audio_dim, speech["hidden_dim"], speech["output_dim"],
                                             speech["kernel_size"], speech["dropout"])
-        # Where the style encoder's gaze block is zeroed (DESIGN.md section 2; docs/departures.md): "normalised"
+        # Where the style encoder's gaze block is zeroed (docs/features.md; docs/departures.md): "normalised"
         # sets the normalised block to 0, "raw" (the authors' order) sets the raw gaze to 0 before normalising,
         # so the encoder sees -mean/std there. Checkpoints written before the key existed zeroed after.
         self.gaze_zero = str(style.get("gaze_zero", "normalised"))

@@ -1,4 +1,4 @@
-"""Per-frame pose features of DESIGN.md section 2: the character root, the style-encoder input **a**
+"""Per-frame pose features of docs/features.md: the character root, the style-encoder input **a**
 and the pose state **y** in the authors' 1134/1131 layout, and decoding back to local joint transforms.
 
 Layout of `anim` (F, 6 + 15 J + 3): root_vel 3 | root_vrt 3 | lpos 3J | ltxy 6J | lvel 3J | lvrt 3J | gaze 3.

@@ -109,7 +109,7 @@ def test_real_info_csv_is_understood(official_dir: Path) -> None:
     rows = ingest.read_info(official_dir / "info.csv", styles)
     raw = pd.read_csv(official_dir / "info.csv", dtype=str)
     plain = raw[~raw["anim_bvh"].str.contains("_mirror")]
-    assert len(rows) == len(plain) == 67  # DESIGN.md section 1: 67 takes
+    assert len(rows) == len(plain) == 67  # docs/authors.md, "Data": 67 takes
     assert {r.style for r in rows} == set(styles)  # all 19 styles
     assert sum(r.heldout for r in rows) == int((plain["validation"].str.upper() == "TRUE").sum())
     assert all(r.heldout for r in rows if r.style == "Speech")

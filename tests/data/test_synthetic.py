@@ -285,7 +285,7 @@ def test_unknown_style_and_missing_settings_are_user_errors(tmp_path):
 
 
 def test_block_standard_deviations_within_a_factor_two_of_the_real_data(official_dir, synth_cfg):
-    """Per-block feature std (DESIGN.md section 2) of a corpus of all 19 styles against the real statistics."""
+    """Per-block feature std (docs/features.md) of a corpus of all 19 styles against the real statistics."""
     from pipeline.motion.features import block_slices, extract
 
     real = np.load(official_dir / "processed_v1__stats.npz")["anim_input_std"]
@@ -305,7 +305,7 @@ def test_block_standard_deviations_within_a_factor_two_of_the_real_data(official
 
 
 def test_full_setting_is_the_size_of_the_real_dataset():
-    """conf/synth/full.yaml: about 135 minutes over the 19 styles (DESIGN.md section 1: 134.65 min)."""
+    """conf/synth/full.yaml: about 135 minutes over the 19 styles (docs/authors.md, "Data": 134.65 min)."""
     cfg = compose(["synth=full"])
     n_takes = len(cfg.data.styles) * cfg.synth.takes_per_style
     minutes = n_takes * float(np.mean(cfg.synth.take_seconds)) / 60.0

@@ -1,5 +1,5 @@
 """The gaze target at generation (generate.gaze_target): straight ahead, or the first-pose clip's median
-look-at point (the authors' generation, DESIGN.md section 2), on a clip whose answer is known by hand."""
+look-at point (the authors' generation, docs/features.md), on a clip whose answer is known by hand."""
 from __future__ import annotations
 
 import numpy as np

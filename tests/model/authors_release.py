@@ -1,6 +1,6 @@
 """Test helpers: stand-ins for the authors' modules (plain torch.nn, laid out with their attribute names, saved
 as whole pickled modules the way their code saves them), a release folder around them, and a ZEGGS-skeleton
-take. Built from DESIGN.md section 3, not from the authors' code."""
+take. Built from docs/authors.md, "Network", not from the authors' code."""
 from __future__ import annotations
 
 import contextlib
@@ -124,7 +124,7 @@ def save_whole(module: nn.Module, path: Path) -> Path:
 
 
 def v1_stand_ins(seed: int, gain: float = 1.0) -> tuple[Decoder, Style]:
-    """Decoder and style encoder at the v1 sizes (DESIGN.md section 3): PyTorch's default random init, every
+    """Decoder and style encoder at the v1 sizes (docs/authors.md, "Network"): PyTorch's default random init, every
     weight and bias but the LayerNorms' times `gain` (at 1 the untrained network barely reacts to its inputs)."""
     torch.manual_seed(seed)
     decoder, style = Decoder(1134, 1131, 64, 64, 1024, 2).eval(), Style(1134, 512, 64, heads=4).eval()

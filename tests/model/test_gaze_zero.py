@@ -1,5 +1,5 @@
 """Where the style encoder's gaze block is zeroed (model.style.gaze_zero): after normalisation (ours) or
-before it (the authors', DESIGN.md section 2), checked on hand-set statistics."""
+before it (the authors', docs/features.md), checked on hand-set statistics."""
 from __future__ import annotations
 
 import numpy as np

@@ -194,7 +194,7 @@ def test_release_import_round_trip(release, imported, official_dir):
     assert (cfg["generator"]["hidden_dim"], cfg["generator"]["layers"],
             cfg["generator"]["init_hidden_dim"]) == (1024, 2, 1024)
     assert cfg["style"]["gaze_zero"] == "raw" and cfg["generator"]["style_skip"] is False
-    assert sum(p.numel() for p in model.parameters()) == 25_543_147  # the paper's "25M" (DESIGN.md section 3)
+    assert sum(p.numel() for p in model.parameters()) == 25_543_147  # the paper's "25M" (docs/authors.md, "Network")
     # every tensor is the release's: the real speech encoder and the stand-ins, under our names
     speech = read_checkpoint(folder / "saved_models" / "speech_encoder.pt").state_dict
     ours = model.state_dict()

@@ -1,6 +1,6 @@
 """Parity with the authors' generation: an imported stand-in release (the real speech encoder, random v1-size
 decoder and style encoder in their format), generated with the paper settings, against an independent
-step-by-step computation of their procedure (DESIGN.md sections 2, 3 and 5), written here from that
+step-by-step computation of their procedure (docs/features.md and docs/authors.md), written here from that
 description with rotation matrices (scipy), the stand-in modules' own forward passes and the imported
 style and speech encoders. Both sides share only the BVH reader, the feature extraction and the audio front end.
 """
@@ -28,7 +28,7 @@ def _wxyz_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def _ltxy_to_matrix(xy: np.ndarray) -> np.ndarray:
-    """DESIGN.md section 2: normalise x, z = x cross y, y = z cross x (columns x, y, z)."""
+    """docs/features.md: normalise x, z = x cross y, y = z cross x (columns x, y, z)."""
     x = xy[..., 0:3] / np.linalg.norm(xy[..., 0:3], axis=-1, keepdims=True)
     z = np.cross(x, xy[..., 3:6])
     z /= np.linalg.norm(z, axis=-1, keepdims=True)
@@ -154,7 +154,7 @@ def test_generation_matches_the_authors_procedure_within_a_millimetre(parity_cas
     assert np.linalg.norm(theirs[-1] - theirs[0], axis=-1).max() > 5.0
     assert err.max() < TOLERANCE_CM, f"max {err.max():.4f} cm, mean {err.mean():.4f} cm"
 
-    # Each of the two differences outside the networks (DESIGN.md section 2) alone breaks parity by far more.
+    # Each of the two differences outside the networks (docs/features.md) alone breaks parity by far more.
     gen.model.gaze_zero = "normalised"
     try:
         [old_style] = gen.generate(wav, str(clip), temperature=0, seed=1)

@@ -14,7 +14,7 @@ def test_zeggs_parameter_count_matches_the_release():
     assert out[-1].startswith("total_params ")
     total = int(out[-1].split()[1])
     assert abs(total - 25_543_147) <= 0.01 * 25_543_147
-    # DESIGN.md section 3 breakdown
+    # the breakdown of docs/authors.md, "Network"
     assert int(counts["speech_encoder"]) == 136_448
     assert int(counts["style_encoder"]) == 2_105_472
     assert int(counts["generator"]) == 23_301_227
