@@ -140,7 +140,7 @@ def mirror_indices(names: Sequence[str]) -> np.ndarray:
 
 def _plain(name: str) -> str:
     """Joint name without a namespace prefix (mixamorig:Hips -> hips), lower case."""
-    return re.split(r"[:|]", name)[-1].lower()
+    return _split_namespace(name)[1].lower()
 
 
 def body_part_of(names: Sequence[str], parents: Sequence[int] | None = None) -> list[str]:
