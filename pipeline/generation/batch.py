@@ -20,6 +20,7 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from pipeline.errors import UserError, reason
+from pipeline.io import staged_files
 
 log = logging.getLogger(__name__)
 
@@ -144,7 +145,7 @@ def check_inputs(jobs: list[Job], csv_path: str | Path) -> None:
 
 def run_batch(cfg: DictConfig) -> list[Path]:
     """Generate every job of `cfg.generate.batch` into `cfg.generate.out_dir` (default: the CSV's folder)."""
-    from pipeline.generate import Generator, staged
+    from pipeline.generate import Generator
 
     g = cfg.generate
     csv_path = Path(g.batch)
@@ -154,7 +155,7 @@ def run_batch(cfg: DictConfig) -> list[Path]:
     gen = Generator(cfg=cfg)
     written: list[Path] = []
     rows = []
-    with staged(out_dir) as tmp:
+    with staged_files(out_dir, ".generate.") as tmp:
         for job in tqdm(jobs, desc="generate", unit="job", file=sys.stderr):
             try:
                 results = gen.generate(job.audio, job.styles, frames=job.frames, weights=job.weights,
