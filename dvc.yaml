@@ -16,6 +16,7 @@ stages:
         - pipeline/assets/words
         - pipeline/data/zeggs_skeleton.py
         - pipeline/motion/bvh.py
+        - pipeline/motion/decimal_text.py
       params:
         - seed
         - synth
@@ -42,6 +43,7 @@ stages:
     deps:
       - pipeline/data/ingest.py
       - pipeline/motion/bvh.py
+      - pipeline/motion/decimal_text.py
       - pipeline/audio.py
       - ${data.raw_dir}
       - ${data.info_csv}
@@ -72,6 +74,7 @@ stages:
     cmd: python -m pipeline.train variant=all,no_oration
     deps:
       - pipeline/train.py
+      - pipeline/generation/checkpoint.py
       - pipeline/model
       - pipeline/data/windows.py
       - pipeline/data/splits.py
@@ -129,6 +132,7 @@ stages:
       deps:
         - pipeline/generate.py
         - pipeline/generation
+        - pipeline/numerics.py
         - pipeline/model
         - pipeline/motion
         - pipeline/audio.py
@@ -150,10 +154,10 @@ stages:
     deps:
       - pipeline/evaluate.py
       - pipeline/evaluation
-      - pipeline/metrics.py
       - pipeline/render.py
       - pipeline/generate.py
       - pipeline/generation
+      - pipeline/numerics.py
       - pipeline/model
       - pipeline/motion
       - pipeline/audio.py

@@ -1,5 +1,5 @@
 """The `features` stage: mirror and speed-augment every take, extract pose and speech features, and
-compute normalisation statistics on the training split (DESIGN.md section 2).
+compute normalisation statistics on the training split (docs/features.md).
 
 Outputs (compact .npy arrays and CSV/JSON, no pickles) in `<paths.processed>/features/`:
 anim.npy (N, 1134) float32, audio.npy (N, 81) float32, root_pos.npy (N, 3), root_rot.npy (N, 4),
@@ -26,6 +26,7 @@ from pipeline.config import load_params
 from pipeline.errors import UserError
 from pipeline.io import atomic_dir
 from pipeline.motion import bvh as bvh_mod
+from pipeline.motion.resample import resample
 from pipeline.motion.features import BLOCKS, block_slices, extract, output_dim
 from pipeline.motion.mirror import mirror
 
@@ -93,7 +94,7 @@ def take_clips(row: Mapping[str, Any], cfg: Mapping[str, Any]) -> list[Clip]:
             else:
                 # A copy `ratio` times as long: motion resampled to fps * ratio and played back at fps,
                 # audio resampled the same way (pitch shifts with it, as in the authors' augmentation).
-                b = bvh_mod.resample(bvh, fps * ratio)
+                b = resample(bvh, fps * ratio)
                 b.frame_time = 1.0 / fps
             quats, positions = bvh_mod.bvh_to_local(b)
             speech = audio_mod.speech_features(w, sr, acfg, n_frames=quats.shape[0], fps=fps)
@@ -159,7 +160,7 @@ def compute_stats(
     anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5,
     chunk: int = 65536, audio_std: str = "pooled",
 ) -> dict[str, np.ndarray]:
-    """Normalisation statistics over the masked frames (DESIGN.md section 2).
+    """Normalisation statistics over the masked frames (docs/features.md).
 
     Input: per-dimension mean, one std per block over all of the block's values, centred on the block's
     overall mean: that is how the authors' released statistics are made (their lpos std equals the

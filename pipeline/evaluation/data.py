@@ -14,6 +14,7 @@ import pandas as pd
 
 from pipeline.errors import UserError
 from pipeline.motion import bvh as bvh_mod
+from pipeline.motion.resample import resample
 from pipeline.motion import rotations as rot
 from pipeline.motion.features import extract, output_dim
 from pipeline.motion.kinematics import fk
@@ -68,13 +69,13 @@ class Motion:
 
 
 def load_motion(path: str | Path, fps: float, feature_cfg: Mapping[str, Any], **info: Any) -> Motion:
-    """Read a BVH (resampled to `fps` if needed) into global positions and the pose state y of DESIGN.md section 2."""
+    """Read a BVH (resampled to `fps` if needed) into global positions and the pose state y of docs/features.md."""
     path = Path(path)
     if not path.exists():
         raise UserError("BVH file not found", path)
     b = bvh_mod.read_bvh(path)
     if abs(b.fps - fps) > 1e-3 * fps:
-        b = bvh_mod.resample(b, fps)
+        b = resample(b, fps)
     if b.n_frames < 4:
         raise UserError(f"clip has {b.n_frames} frames, at least 4 are needed", path)
     quats, local_pos = bvh_mod.bvh_to_local(b)
@@ -203,7 +204,7 @@ def _frame_range(value: str, path: Path) -> tuple[int, int] | None:
 
 
 def check_first_pose(manifest: pd.DataFrame, path: Path, require_mean: bool) -> None:
-    """Refuse clips generated from the example's own first frame: they hide the posture shortcut (DESIGN.md §9)."""
+    """Refuse clips generated from the example's own first frame: they hide the posture shortcut (docs/findings.md)."""
     if "first_pose" not in manifest:
         log.warning("%s: no first_pose column; assuming every clip started from the mean pose", path)
         return

@@ -2,7 +2,7 @@
 moved along PC1 (root velocity, Fig. root movement) and PC2 (hand trajectories, Fig. hand movement).
 
 Embeddings are the style posterior means of non-overlapping windows of every take (original, not mirrored);
-the PCA is fitted on them with `pipeline.generation.style.fit_pca` and a clip is moved with `PCA.move` through
+the PCA is fitted on them with `pipeline.numerics.fit_pca` and a clip is moved with `PCA.move` through
 the generator's own API, starting from the training mean pose like every evaluated clip.
 """
 from __future__ import annotations
@@ -62,7 +62,7 @@ def model_figures(ctx: "Context", fig_dir: Path, plot_dir: Path) -> None:
     """Fig. PCA, Fig. root movement and Fig. hand movement for the model of the held-out set."""
     from omegaconf import OmegaConf
 
-    from pipeline import metrics as M
+    from pipeline.motion.skeleton import hand_joints
     from pipeline.generate import Generator
 
     fcfg = ctx.ecfg["figures"]
@@ -75,7 +75,7 @@ def model_figures(ctx: "Context", fig_dir: Path, plot_dir: Path) -> None:
     clips = pd.read_csv(feats / "clips.csv")
     window = int(round(float(fcfg["pca_window_s"]) * gen.fps))
     mu, labels = window_embeddings(gen, anim, clips, window)
-    from pipeline.generation.style import fit_pca
+    from pipeline.numerics import fit_pca
 
     pca = fit_pca(mu)
     coords = pca.project(mu)[:, :2] * pca.std[:2]
@@ -106,7 +106,7 @@ def model_figures(ctx: "Context", fig_dir: Path, plot_dir: Path) -> None:
     F.write_csv(plot_dir / "pc1_root_velocity.csv", [{"shift": k, "mean_root_speed": float(np.mean(v))}
                                                      for k, v in speeds.items()])
 
-    left, right = M.hand_joints(gen.skeleton.names, gen.skeleton.parents)
+    left, right = hand_joints(gen.skeleton.names, gen.skeleton.parents)
     tracks = {k: moved_clip(gen, speech, embedding, pca, 1, a)["relative"][:, [left, right]]
               for k, a in amounts.items()}
     F.hand_trajectories(tracks, f"{take['take']} moved along PC2: wrists relative to the hips (front view)",

@@ -2,7 +2,7 @@
 over time, PCA directions, and the style-label table (label -> mean posterior over training clips).
 
 Temperature scales the posterior's sigma (0 = the mean embedding mu; larger = more random), the
-opposite of the authors' code, which divides by it (DESIGN.md section 3).
+opposite of the authors' code, which divides by it (docs/authors.md, "Network").
 """
 from __future__ import annotations
 
@@ -18,7 +18,9 @@ from pipeline.errors import UserError
 from pipeline.model.zeggs import ZeroEGGS
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.features import extract
+from pipeline.motion.resample import resample
 from pipeline.motion.skeleton import Skeleton
+from pipeline.numerics import smoothstep
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +86,7 @@ def read_motion(path: str | Path, skeleton: Skeleton, fps: float) -> bvh_mod.BVH
     check_skeleton(bvh, skeleton, path)
     if abs(bvh.fps - fps) > 1e-3 * fps:
         log.info("%s: resampling %.3f fps -> %g fps", path, bvh.fps, fps)
-        bvh = bvh_mod.resample(bvh, fps)
+        bvh = resample(bvh, fps)
     return bvh
 
 
@@ -137,12 +139,6 @@ def blend(embeddings: np.ndarray, weights: Sequence[float] | None = None) -> np.
     return np.tensordot(w, embeddings, axes=1).astype(np.float32)
 
 
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    """3x^2 - 2x^3 on [0, 1], clamped: a blend weight with zero slope at both ends."""
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
 def transition_schedule(embeddings: np.ndarray, starts: Sequence[int], n_frames: int, blend_frames: int,
                         first_frame: int = 0) -> np.ndarray:
     """Per-frame style (n_frames, D_e) of frames first_frame.. : embedding k from frame starts[k] on, each change
@@ -166,42 +162,6 @@ def transition_schedule(embeddings: np.ndarray, starts: Sequence[int], n_frames:
             w = (t >= starts[k]).astype(np.float64)
         out += w * (embeddings[k] - embeddings[k - 1])
     return out.astype(np.float32)
-
-
-@dataclass
-class PCA:
-    """Principal axes of a set of style embeddings: mean (D,), components (D, D) as rows, std (D,)."""
-
-    mean: np.ndarray
-    components: np.ndarray
-    std: np.ndarray
-
-    def move(self, embedding: np.ndarray, component: int, amount: float) -> np.ndarray:
-        """Shift embedding(s) (..., D) by `amount` standard deviations along principal component `component`."""
-        if not 0 <= component < len(self.std):
-            raise UserError(f"PCA component {component} out of range 0..{len(self.std) - 1}")
-        return (np.asarray(embedding, np.float64) + amount * self.std[component] * self.components[component]
-                ).astype(np.float32)
-
-    def project(self, embedding: np.ndarray) -> np.ndarray:
-        """Coordinates (..., D) of embedding(s) along the principal axes, in standard deviations."""
-        std = np.where(self.std > 0, self.std, 1.0)
-        return (np.asarray(embedding, np.float64) - self.mean) @ self.components.T / std
-
-
-def fit_pca(embeddings: np.ndarray) -> PCA:
-    """PCA of (N, D) embeddings by SVD; components sorted by variance, each with a deterministic sign."""
-    x = np.asarray(embeddings, dtype=np.float64)
-    if x.ndim != 2 or len(x) < 2:
-        raise UserError(f"PCA needs at least 2 embeddings, got shape {x.shape}")
-    mean = x.mean(axis=0)
-    _, s, vt = np.linalg.svd(x - mean, full_matrices=True)
-    # sign convention: the largest-magnitude coordinate of each axis is positive (SVD signs are arbitrary)
-    signs = np.sign(vt[np.arange(len(vt)), np.abs(vt).argmax(axis=1)])
-    vt = vt * np.where(signs == 0, 1.0, signs)[:, None]
-    std = np.zeros(x.shape[1])
-    std[: len(s)] = s / np.sqrt(len(x) - 1)
-    return PCA(mean, vt, std)
 
 
 # ----------------------------------------------------------------------------------------- style labels
@@ -271,7 +231,7 @@ def build_label_table(model: ZeroEGGS, anim: np.ndarray, clips, window: int, bat
         raise UserError(f"no training clip is {window} frames long: cannot build style labels")
     mu, logvar = encode_examples(model, windows, batch)
     labels_arr = np.array(labels)
-    names = sorted(set(labels))  # sorted, not set order: stable across runs (DESIGN.md section 6)
+    names = sorted(set(labels))  # sorted, not set order: stable across runs (docs/authors.md, "Defects we keep out")
     mean_mu = np.stack([mu[labels_arr == n].mean(axis=0) for n in names])
     mean_lv = np.stack([np.log(np.exp(logvar[labels_arr == n]).mean(axis=0)) for n in names])
     return LabelTable(names, mean_mu, mean_lv, mu, labels_arr)

@@ -1,10 +1,10 @@
 """The gaze target at generation (generate.gaze_target): straight ahead, or the first-pose clip's median
-look-at point (the authors' generation, DESIGN.md section 2), on a clip whose answer is known by hand."""
+look-at point (the authors' generation, docs/features.md), on a clip whose answer is known by hand."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import END_SITES, NAMES, OFFSETS, PARENTS
+from tests.generation.conftest import END_SITES, NAMES, OFFSETS, PARENTS
 
 from pipeline.errors import UserError
 from pipeline.generate import Generator, default_config

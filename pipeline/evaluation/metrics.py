@@ -5,8 +5,6 @@ Every threshold is a parameter; `conf/evaluate/default.yaml` mirrors the default
 """
 from __future__ import annotations
 
-import re
-from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -15,20 +13,8 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import argrelextrema
 
 from pipeline.errors import UserError
-
-BODY_PARTS = ("spine_head", "arms", "hands", "fingers", "legs")
-
-# Keyword -> body part, tried in this order so that "RightHandIndex1" is a finger before it is a hand and
-# "RightForeArm" an arm; a joint that matches nothing inherits its parent's part.
-_PART_KEYWORDS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("fingers", ("thumb", "index", "middle", "ring", "pinky", "pinkie", "finger", "metacarpal")),
-    ("hands", ("hand", "wrist", "palm")),
-    ("arms", ("shoulder", "clavicle", "collar", "arm", "elbow")),
-    ("legs", ("upleg", "thigh", "leg", "knee", "shin", "calf", "foot", "ankle", "toe", "heel", "hipjoint")),
-    ("spine_head", ("hips", "pelvis", "root", "spine", "chest", "back", "torso", "neck", "head", "jaw")),
-)
-_FOOT_KEYWORDS = ("foot", "ankle", "toe", "heel")
-
+from pipeline.motion.skeleton import body_parts, hand_joints, upper_body_joints
+from pipeline.numerics import PCA, fit_pca
 
 # ----------------------------------------------------------------------------------------------------------
 # Fréchet distance
@@ -85,48 +71,10 @@ def sliding_windows(x: np.ndarray, length: int, stride: int) -> np.ndarray:
     return np.moveaxis(view, -1, 1)
 
 
-@dataclass(frozen=True)
-class PCA:
-    """A linear basis fitted on reference features: x -> (x - mean) @ components.T."""
-
-    mean: np.ndarray        # (D,)
-    components: np.ndarray  # (k, D), orthonormal rows
-
-
-def pca_fit(x: np.ndarray | Sequence[np.ndarray], n_components: int) -> PCA:
-    """Principal axes (largest first) of (N, D) features, or of a list of such blocks pooled.
-
-    Blocks are accumulated as sums and scatter matrices, so a large corpus is never held as one float64 copy.
-    """
-    blocks = [x] if isinstance(x, np.ndarray) else list(x)
-    n, total, scatter = 0, 0.0, 0.0
-    for b in blocks:
-        b = np.asarray(b, dtype=np.float64)
-        n += b.shape[0]
-        total = total + b.sum(axis=0)
-        scatter = scatter + b.T @ b
-    mean = total / n
-    cov = scatter - n * np.outer(mean, mean)
-    _, v = linalg.eigh((cov + cov.T) / 2)
-    k = min(n_components, v.shape[1])
-    return PCA(mean=mean, components=v[:, ::-1][:, :k].T.copy())
-
-
-def pca_project(pca: PCA, x: np.ndarray, residual: bool = True) -> np.ndarray:
-    """Coordinates (N, k) in the basis, plus the norm of what lies outside it as one more column."""
-    xc = np.asarray(x, dtype=np.float64) - pca.mean
-    z = xc @ pca.components.T
-    if not residual:
-        return z
-    # Without this column, a generated set that drifts off the reference subspace would look perfect.
-    res = np.linalg.norm(xc - z @ pca.components, axis=-1, keepdims=True)
-    return np.concatenate([z, res], axis=-1)
-
-
 def raw_window_features(clips: Sequence[np.ndarray], mean: np.ndarray, std: np.ndarray, pca: PCA,
                         length: int = 30, stride: int = 10) -> np.ndarray:
     """Flattened windows (N, length * (k + 1)) of normalised, PCA-projected per-frame features of all clips."""
-    out = [sliding_windows(pca_project(pca, normalise(c, mean, std)), length, stride) for c in clips]
+    out = [sliding_windows(pca.coordinates(normalise(c, mean, std)), length, stride) for c in clips]
     out = [w.reshape(w.shape[0], int(np.prod(w.shape[1:]))) for w in out]
     return np.concatenate(out, axis=0) if out else np.empty((0, 0))
 
@@ -138,7 +86,7 @@ def fd_raw(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], mea
     Each frame is projected on the reference's first `frame_components` principal axes (plus the residual
     norm) so that a window of `length` frames stays small enough for a covariance estimate.
     """
-    pca = pca_fit([normalise(c, mean, std) for c in reference], frame_components)
+    pca = fit_pca([normalise(c, mean, std) for c in reference], frame_components)
     a = raw_window_features(generated, mean, std, pca, length, stride)
     b = raw_window_features(reference, mean, std, pca, length, stride)
     if a.shape[0] < 2 or b.shape[0] < 2:
@@ -206,75 +154,6 @@ def fd_kinetic(generated: np.ndarray, reference: np.ndarray, standardize: bool =
         mean, std = reference.mean(axis=0), reference.std(axis=0)
         generated, reference = normalise(generated, mean, std, eps), normalise(reference, mean, std, eps)
     return frechet_distance(generated, reference)
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Body parts from joint names
-# ----------------------------------------------------------------------------------------------------------
-
-def _plain(name: str) -> str:
-    """Joint name without a namespace prefix (mixamorig:Hips -> hips), lower case."""
-    return re.split(r"[:|]", name)[-1].lower()
-
-
-def body_part_of(names: Sequence[str], parents: Sequence[int] | None = None) -> list[str]:
-    """Body part of every joint (one of BODY_PARTS), from name keywords; unmatched joints inherit the parent's."""
-    out: list[str] = []
-    for j, name in enumerate(names):
-        plain = _plain(name)
-        part = next((p for p, keys in _PART_KEYWORDS if any(k in plain for k in keys)), None)
-        if part is None:
-            parent = -1 if parents is None else int(parents[j])
-            part = out[parent] if 0 <= parent < j else "spine_head"
-        out.append(part)
-    return out
-
-
-def body_parts(names: Sequence[str], parents: Sequence[int] | None = None) -> dict[str, np.ndarray]:
-    """Joint indices per body part, for parts that have at least one joint."""
-    part = np.array(body_part_of(names, parents))
-    return {p: np.flatnonzero(part == p) for p in BODY_PARTS if np.any(part == p)}
-
-
-def upper_body_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> np.ndarray:
-    """Spine/head, arm and hand joints (no fingers, whose many joints would outweigh the wrists; no legs)."""
-    part = np.array(body_part_of(names, parents))
-    return np.flatnonzero(np.isin(part, ["spine_head", "arms", "hands"]))
-
-
-def side_of(name: str) -> str | None:
-    """'left', 'right' or None from a joint name (Left*/Right*, *_L/*_R, L*/R* before a capital)."""
-    base = re.split(r"[:|]", name)[-1]
-    low = base.lower()
-    if "left" in low:
-        return "left"
-    if "right" in low:
-        return "right"
-    if re.match(r"^L[A-Z_]", base) or re.search(r"[_.]l$", low) or low.startswith("l_"):
-        return "left"
-    if re.match(r"^R[A-Z_]", base) or re.search(r"[_.]r$", low) or low.startswith("r_"):
-        return "right"
-    return None
-
-
-def hand_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> tuple[int, int]:
-    """Indices of the left and right wrist (the first hand joint of each side in file order)."""
-    part = body_part_of(names, parents)
-    found: dict[str, int] = {}
-    for j, name in enumerate(names):
-        side = side_of(name)
-        if part[j] == "hands" and side is not None and side not in found:
-            found[side] = j
-    if len(found) < 2:
-        raise UserError(f"skeleton has no left and right hand joints (names: {', '.join(names[:8])}, ...)")
-    return found["left"], found["right"]
-
-
-def foot_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> np.ndarray:
-    """Indices of foot, ankle, toe and heel joints."""
-    part = body_part_of(names, parents)
-    return np.array([j for j, n in enumerate(names)
-                     if part[j] == "legs" and any(k in _plain(n) for k in _FOOT_KEYWORDS)], dtype=np.int64)
 
 
 # ----------------------------------------------------------------------------------------------------------

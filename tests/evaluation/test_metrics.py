@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
 from pipeline.errors import UserError
+from pipeline.motion.skeleton import BODY_PARTS, body_parts
 
 DT = 1.0 / 60.0
 
@@ -75,19 +76,6 @@ def test_sliding_windows_shape_and_content() -> None:
     assert M.sliding_windows(x[:3], 5, 1).shape == (0, 5, 2)
 
 
-def test_pca_residual_column_sees_off_subspace_drift() -> None:
-    rng = np.random.default_rng(3)
-    ref = np.zeros((200, 4))
-    ref[:, :2] = rng.normal(size=(200, 2))
-    pca = M.pca_fit(ref, 2)
-    off = ref.copy()
-    off[:, 3] = 5.0
-    z_ref, z_off = M.pca_project(pca, ref), M.pca_project(pca, off)
-    np.testing.assert_allclose(z_ref[:, 2], 0.0, atol=1e-9)
-    np.testing.assert_allclose(z_off[:, 2], 5.0, atol=1e-9)
-    np.testing.assert_allclose(z_off[:, :2], z_ref[:, :2], atol=1e-9)
-
-
 def test_fd_raw_zero_for_same_clips_and_grows_with_a_pose_offset() -> None:
     rng = np.random.default_rng(4)
     t = np.arange(600)[:, None]
@@ -141,41 +129,6 @@ def test_fd_kinetic_identical_zero_and_shift_known_after_standardisation() -> No
     # Shift every dimension by one reference std: after standardisation that is |1|^2 per dimension.
     gen = ref + ref.std(axis=0)
     assert M.fd_kinetic(gen, ref) == pytest.approx(4.0, rel=1e-9)
-
-
-# ---------------------------------------------------------------- body parts
-
-def test_body_parts_from_zeggs_names() -> None:
-    part = dict(zip(ZEGGS_LIKE, M.body_part_of(ZEGGS_LIKE)))
-    assert part["Hips"] == part["Head"] == part["HeadEnd"] == part["Spine2"] == "spine_head"
-    assert part["RightShoulder"] == part["LeftForeArm"] == part["RightForeArmEnd"] == "arms"
-    assert part["RightHand"] == part["LeftHand"] == "hands"
-    assert part["RightHandThumb1"] == part["LeftHandPinky1"] == part["RightHandRing1"] == "fingers"
-    assert part["LeftUpLeg"] == part["RightToeBase"] == "legs"
-    assert M.hand_joints(ZEGGS_LIKE) == (ZEGGS_LIKE.index("LeftHand"), ZEGGS_LIKE.index("RightHand"))
-    feet = [ZEGGS_LIKE[j] for j in M.foot_joints(ZEGGS_LIKE)]
-    assert sorted(feet) == ["LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase"]
-    upper = {ZEGGS_LIKE[j] for j in M.upper_body_joints(ZEGGS_LIKE)}
-    assert "RightHand" in upper and "Head" in upper and "LeftLeg" not in upper and "RightHandIndex1" not in upper
-
-
-def test_body_parts_from_cmu_and_mixamo_names_and_parent_inheritance() -> None:
-    cmu = ["Hips", "LHipJoint", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LowerBack", "Spine",
-           "Neck", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LeftFingerBase", "LFingers",
-           "LThumb", "RightShoulder", "RightArm", "RightForeArm", "RightHand", "RThumb"]
-    part = dict(zip(cmu, M.body_part_of(cmu)))
-    assert part["LHipJoint"] == "legs" and part["Hips"] == part["LowerBack"] == "spine_head"
-    assert part["LFingers"] == part["LThumb"] == part["LeftFingerBase"] == "fingers"
-    assert M.hand_joints(cmu) == (cmu.index("LeftHand"), cmu.index("RightHand"))
-    assert M.side_of("LThumb") == "left" and M.side_of("RThumb") == "right" and M.side_of("LowerBack") is None
-    mixamo = ["mixamorig:Hips", "mixamorig:Spine", "mixamorig:LeftHand", "mixamorig:LeftHandIndex1",
-              "mixamorig:RightHand", "Prop"]
-    parents = [-1, 0, 1, 2, 1, 4]
-    parts = M.body_part_of(mixamo, parents)
-    assert parts == ["spine_head", "spine_head", "hands", "fingers", "hands", "hands"]  # "Prop" inherits
-    assert set(M.body_parts(mixamo, parents)) == {"spine_head", "hands", "fingers"}
-    with pytest.raises(UserError):
-        M.hand_joints(["Hips", "Spine", "Head"])
 
 
 # ---------------------------------------------------------------- Hellinger
@@ -314,23 +267,13 @@ def test_pearson() -> None:
     assert math.isnan(M.pearson(x, np.ones(10)))
 
 
-def test_pca_fit_pooled_blocks_equal_one_block() -> None:
-    rng = np.random.default_rng(10)
-    x = rng.normal(size=(300, 5)) @ rng.normal(size=(5, 5))
-    a, b = M.pca_fit(x, 3), M.pca_fit([x[:100], x[100:]], 3)
-    np.testing.assert_allclose(a.mean, b.mean, atol=1e-12)
-    np.testing.assert_allclose(np.abs(a.components @ b.components.T), np.eye(3), atol=1e-8)  # same axes up to sign
-    var = np.var((x - a.mean) @ a.components.T, axis=0)
-    assert np.all(np.diff(var) <= 0)  # largest first
-
-
 def test_hellinger_motion_per_part() -> None:
     rng = np.random.default_rng(11)
     clips = [rng.normal(size=(200, len(ZEGGS_LIKE), 3)).cumsum(axis=0) for _ in range(2)]
     same = M.hellinger_motion(clips, clips, ZEGGS_LIKE, DT, n_bins=20)
-    assert set(same) == {"speed", "accel"} and set(same["speed"]) == set(M.BODY_PARTS)
+    assert set(same) == {"speed", "accel"} and set(same["speed"]) == set(BODY_PARTS)
     assert all(v == pytest.approx(0.0, abs=1e-12) for d in same.values() for v in d.values())
-    legs = M.body_parts(ZEGGS_LIKE)["legs"]
+    legs = body_parts(ZEGGS_LIKE)["legs"]
     fast = [c.copy() for c in clips]
     for c in fast:
         c[:, legs] *= 50.0  # legs move 50 times faster: their histograms no longer overlap
