@@ -904,6 +904,17 @@ stats:
           - 19.8
           - 18.0
     tolerance: 2.0
+limits:
+  max_file_mb:
+    bvh: 256
+    audio: 1024
+    csv: 64
+    json: 16
+    npz: 256
+    checkpoint: 4096
+    params: 4
+  max_audio_minutes: 120
+  max_override_chars: 4096
 seed: 1234
 paths:
   raw: data/raw

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.errors import UserError, reason
+from pipeline.limits import check_file
 from analysis.options import Options
 
 log = logging.getLogger(__name__)
@@ -55,6 +56,8 @@ def level_order(values: Sequence[str], canonical: Sequence[str]) -> list[str]:
 def read_ratings(path: str | Path) -> pd.DataFrame:
     """Read and validate the CSV; returns the required columns, `rating` as float, plus a `line` column."""
     path = Path(path)
+    if path.exists():
+        check_file(path, "csv")
     try:
         df = pd.read_csv(path, dtype=str, keep_default_na=False, na_filter=False, skipinitialspace=True)
     except FileNotFoundError:

@@ -10,6 +10,7 @@ defaults:
   - generate: default
   - evaluate: default
   - stats: paper
+  - limits: default
   - _self_
   - experiment: null
 

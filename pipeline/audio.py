@@ -25,6 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from pipeline.errors import UserError, reason
+from pipeline.limits import check_audio_length, check_file
 
 log = logging.getLogger(__name__)
 
@@ -64,8 +65,12 @@ def _read(path: Path) -> tuple[np.ndarray, int]:
     import soundfile as sf
 
     try:
+        info = sf.info(str(path))
+        check_audio_length(info.frames, info.samplerate, path)  # before decoding what the header claims
         data, sr = sf.read(str(path), dtype="float32", always_2d=True)
         return data, int(sr)
+    except UserError:
+        raise
     except Exception as sf_err:  # libsndfile knows WAV/FLAC/AIFF/OGG/MP3; others go through audioread
         try:
             import warnings
@@ -84,8 +89,9 @@ def _read(path: Path) -> tuple[np.ndarray, int]:
 def read_audio(path: str | Path) -> tuple[np.ndarray, int]:
     """Read an audio file at its own rate as mono float32 (UserError naming it if unreadable or bad)."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise UserError("audio file not found", path)
+    check_file(path, "audio")  # size-bounded, and never a FIFO or device
     data, sr = _read(path)
     if not _MIN_RATE_HZ <= sr <= _MAX_RATE_HZ:
         raise UserError(f"sample rate {sr} Hz is outside {_MIN_RATE_HZ}..{_MAX_RATE_HZ} Hz (corrupt header?)", path)

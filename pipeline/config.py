@@ -21,6 +21,10 @@ def compose(overrides: Sequence[str] = ()) -> DictConfig:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
+    from pipeline.limits import check_override
+
+    for override in overrides:
+        check_override(str(override))
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             return hydra_compose(config_name="config", overrides=list(overrides))
@@ -34,6 +38,11 @@ def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = 
     path = Path(params_file) if params_file else (Path.cwd() / "params.yaml")
     if not path.exists():
         path = PARAMS
+    from pipeline.limits import check_file, check_override, install
+
+    check_file(path, "params")
+    for override in overrides:
+        check_override(str(override))
     cfg = OmegaConf.load(path)
     bad = [o for o in overrides if "=" not in o]
     if bad:
@@ -46,7 +55,9 @@ def load_params(overrides: Sequence[str] = (), params_file: str | Path | None = 
     # Every stage loads its params here: from now on its writes refuse the user's data folders.
     from pipeline.io import protect, raw_data_folders
 
-    protect(raw_data_folders(OmegaConf.to_container(cfg, resolve=True)))  # type: ignore[arg-type]
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    protect(raw_data_folders(plain))  # type: ignore[arg-type]
+    install(plain.get("limits"))  # type: ignore[union-attr]  # the readers' size bounds of this run
     return cfg  # type: ignore[return-value]
 
 

@@ -33,6 +33,7 @@ from tqdm import tqdm
 from pipeline.cli import entry_point
 from pipeline.config import load_params
 from pipeline.errors import UserError
+from pipeline.limits import check_file
 from pipeline.io import atomic_path
 
 log = logging.getLogger(__name__)
@@ -80,6 +81,7 @@ def read_info(info_csv: str | Path, styles: Sequence[str]) -> list[InfoRow]:
     info_csv = Path(info_csv)
     if not info_csv.is_file():
         raise UserError("info.csv not found", info_csv)
+    check_file(info_csv, "csv")
     try:
         table = pd.read_csv(info_csv, dtype=str, keep_default_na=False, skipinitialspace=True, encoding="utf-8-sig")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:

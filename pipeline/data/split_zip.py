@@ -22,6 +22,7 @@ from tqdm import tqdm
 from pipeline.cli import entry_point
 from pipeline.config import load_params
 from pipeline.errors import UserError
+from pipeline.limits import max_bytes
 from pipeline.io import atomic_dir
 
 log = logging.getLogger(__name__)
@@ -210,6 +211,9 @@ class SpannedArchive:
                 raise self._bad(f"{entry.name}: corrupt compressed data ({err})") from None
             crc = zlib.crc32(data, crc)
             total += len(data)
+            if total > entry.usize:  # stop a zip bomb as soon as it exceeds what its header declared
+                raise self._bad(f"{entry.name}: corrupt compressed data "
+                                f"(inflates beyond its declared {entry.usize} bytes)")
             yield data
         if inflate is not None:
             data = inflate.flush()
@@ -256,6 +260,11 @@ def extract_clean(zip_path: str | Path, dest: str | Path) -> int:
                             archive.path) from None
         if not wanted:
             raise UserError("archive has no clean/ folder", archive.path)
+        limit = max(max_bytes("bvh"), max_bytes("audio"))  # clean/ holds the takes' BVH and audio files
+        huge = [e for e, _ in wanted if e.usize > limit]
+        if huge:
+            raise UserError(f"{huge[0].name} declares {huge[0].usize / 1e6:.1f} MB, beyond the {limit / 1e6:g} MB "
+                            "accepted for a take's file (limits.max_file_mb)", archive.path)
         log.info("extracting %d files of clean/ from %s (%d parts) into %s", len(wanted), archive.path,
                  len(archive.parts), dest)
         with atomic_dir(dest) as tmp:

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import UserError
+from pipeline.limits import check_file
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion import rotations as rot
 from pipeline.motion.features import extract, output_dim
@@ -113,6 +114,7 @@ def read_gt_table(manifest_path: str | Path) -> pd.DataFrame:
     manifest_path = Path(manifest_path)
     if not manifest_path.exists():
         raise UserError("data manifest not found (run the ingest stage first)", manifest_path)
+    check_file(manifest_path, "csv")
     table = pd.read_csv(manifest_path)
     missing = [c for c in GT_COLUMNS if c not in table.columns]
     if missing:
@@ -147,6 +149,7 @@ def read_output_manifest(set_dir: str | Path, gt: pd.DataFrame) -> pd.DataFrame:
     path = set_dir / "manifest.csv"
     if not path.exists():
         raise UserError("output manifest not found (run the generate stage first)", path)
+    check_file(path, "csv")
     raw = pd.read_csv(path, dtype=str, keep_default_na=False)
     out = pd.DataFrame(index=raw.index)
     for key, names in MANIFEST_ALIASES.items():
@@ -307,6 +310,7 @@ def load_take_parameters(path: str | Path, gt: pd.DataFrame) -> dict[str, dict[s
     path = Path(path)
     if not path.exists():
         return {}
+    check_file(path, "json")
     try:
         doc = json.loads(path.read_text())
     except json.JSONDecodeError as err:

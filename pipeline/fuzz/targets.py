@@ -3,8 +3,7 @@
 Each target reads a (mutated) file the way the pipeline does. The contract (docs/ARCHITECTURE.md,
 "Errors and faults"): the reader returns a valid object or raises `UserError` naming the file; any other exception,
 an error that does not name the file, an invalid result or a read slower than the bound is a finding.
-The readers of the real-data ingest (split archive, info.csv) and of the authors' release are fuzzed
-beside their own code (tests/data, tests/model).
+The authors' release folder is fuzzed as a zip of a whole tiny release (pipeline/fuzz/release.py).
 """
 from __future__ import annotations
 
@@ -20,6 +19,7 @@ import numpy as np
 
 from pipeline.errors import UserError
 from pipeline.fuzz import mutate as mut
+from pipeline.fuzz import release as release_fuzz
 
 
 class Finding(Exception):
@@ -392,6 +392,9 @@ TARGETS: dict[str, Target] = {
     "overrides": Target("overrides", ".args", _override_seeds, read_overrides_case, mut.TEXT, names_file=False),
     "hydra_overrides": Target("hydra_overrides", ".args", _hydra_seeds, read_hydra_case, mut.TEXT,
                               names_file=False),
+    # the error names a file inside the unpacked release, which read_release_case checks itself
+    "release": Target("release", ".zip", release_fuzz.seeds, release_fuzz.read_release_case,
+                      (release_fuzz.mutate_member,), max_steps=2, names_file=False),
 }
 
 

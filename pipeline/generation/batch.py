@@ -20,6 +20,7 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from pipeline.errors import UserError, reason
+from pipeline.limits import check_file
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +73,7 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
     csv_path = Path(csv_path)
     if not csv_path.is_file():
         raise UserError("batch CSV not found", csv_path)
+    check_file(csv_path, "csv")
     try:
         table = pd.read_csv(csv_path, dtype=str, keep_default_na=False, skipinitialspace=True)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from pipeline.errors import UserError, reason
+from pipeline.limits import check_file
 from pipeline.model.zeggs import ZeroEGGS, build_model
 from pipeline.motion.skeleton import Skeleton
 
@@ -102,6 +103,7 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
         path = path / "checkpoint.pt"
     if not path.is_file():
         raise UserError("checkpoint not found (train it first: `dvc repro`, or pass checkpoint=PATH)", path)
+    check_file(path, "checkpoint")
     try:
         # weights_only: a checkpoint is data, never code (a pickle's __reduce__ payload is refused unrun)
         ckpt = torch.load(path, map_location=device, weights_only=True)

@@ -22,6 +22,7 @@ from torch import nn
 
 from pipeline.cli import entry_point
 from pipeline.errors import UserError
+from pipeline.limits import check_file
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +76,7 @@ def read_checkpoint(path: str | Path) -> AuthorsCheckpoint:
     path = Path(path)
     if not path.is_file():
         raise UserError("checkpoint not found", path)
+    check_file(path, "checkpoint")
     try:
         names = torch.serialization.get_unsafe_globals_in_checkpoint(path)
     except Exception as err:  # not a zip-format torch file
@@ -137,9 +139,9 @@ def map_keys(state: Mapping[str, torch.Tensor], table: Mapping[str, str],
     return out
 
 
-def load_mapped(module: nn.Module, state: Mapping[str, torch.Tensor], table: Mapping[str, str],
-                source: str | Path | None = None) -> None:
-    """Map authors' keys and load them into `module`, checking that every key and shape matches."""
+def check_shapes(module: nn.Module, state: Mapping[str, torch.Tensor], table: Mapping[str, str],
+                 source: str | Path | None = None) -> dict[str, torch.Tensor]:
+    """The authors' tensors under our keys, checked: every key of `module`, its shape, finite values."""
     mapped = map_keys(state, table, source)
     own = module.state_dict()
     missing = sorted(set(own) - set(mapped))
@@ -153,6 +155,18 @@ def load_mapped(module: nn.Module, state: Mapping[str, torch.Tensor], table: Map
             raise UserError(f"{key}: shape {tuple(value.shape)} in the checkpoint, "
                             f"{tuple(own[key].shape)} in the model "
                             "(check the model config)", source)
+    # NaN weights would generate NaN motion without a word (as generation's own loader refuses them)
+    bad = [k for k, v in mapped.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise UserError(f"checkpoint weights hold NaN or infinite values ({bad[0]})", source)
+    return mapped
+
+
+def load_mapped(module: nn.Module, state: Mapping[str, torch.Tensor], table: Mapping[str, str],
+                source: str | Path | None = None) -> None:
+    """Map authors' keys and load them into `module`, checking that every key and shape matches."""
+    mapped = check_shapes(module, state, table, source)
+    own = module.state_dict()
     module.load_state_dict({k: v.to(own[k].dtype) for k, v in mapped.items()}, strict=True)
 
 

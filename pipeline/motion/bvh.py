@@ -24,6 +24,7 @@ import numpy as np
 
 from pipeline.cli import entry_point
 from pipeline.errors import UserError
+from pipeline.limits import check_file
 from pipeline.io import atomic_path
 from pipeline.motion import rotations as rot
 
@@ -364,6 +365,8 @@ def _diagnose_motion(lines: list[str], first_line: int, n_channels: int, n_frame
 
 
 def _read_bytes(path: Path) -> bytes:
+    if path.exists() and not path.is_dir():
+        check_file(path, "bvh")  # size-bounded, and never a FIFO or device
     try:
         return path.read_bytes()
     except FileNotFoundError:
