@@ -1,6 +1,7 @@
 """`python -m pipeline.fuzz --minutes N [--targets a,b] [--seed S] [--out tests/fuzz_regressions]`.
 
-Mutates the targets' seed files round robin for N minutes (a seeded RNG, so a run can be repeated) and
+Mutates the targets' seed files for N minutes, each target getting an equal share of the time (one seeded RNG
+per target, so each target's inputs can be repeated) and
 writes every input that breaks a reader's contract to OUT/<target>/<sha1>.<suffix>, with the finding
 beside it (.txt); tests/test_fuzz.py replays that folder. Prints one `key=value` summary line per target.
 """
@@ -36,28 +37,29 @@ def save_finding(out: Path, target: str, suffix: str, raw: bytes, message: str) 
 
 def fuzz(minutes: float, targets: Sequence[str], seed: int, out: Path, time_bound_s: float) -> dict[str, dict]:
     """Run the fuzzer; returns per target the cases tried, findings and seconds spent."""
-    rng = random.Random(seed)
-    chooser = RandomChooser(rng)
+    # one seeded chooser per target: its sequence of inputs repeats whatever the others cost
+    choosers = {t: RandomChooser(random.Random(f"{seed}:{t}")) for t in targets}
     stats = {t: {"cases": 0, "findings": 0, "seconds": 0.0} for t in targets}
     for name in targets:
         warm(TARGETS[name])
     end = time.monotonic() + 60.0 * minutes
     with tempfile.TemporaryDirectory(prefix="fuzz.") as tmp:
         while time.monotonic() < end:
-            for name in targets:
-                target = TARGETS[name]
-                raw = make_input(target, chooser)
-                path = Path(tmp) / f"input{target.suffix}"
-                path.write_bytes(raw)
-                t0 = time.monotonic()
-                try:
-                    run_case(target, path, time_bound_s)
-                except Finding as finding:
-                    saved = save_finding(out, name, target.suffix, raw, str(finding))
-                    stats[name]["findings"] += 1
-                    print(f"finding: {saved}: {str(finding).splitlines()[0]}", flush=True)
-                stats[name]["cases"] += 1
-                stats[name]["seconds"] += time.monotonic() - t0
+            # equal time, not equal counts: a BVH read takes a millisecond, a params.yaml override a second
+            name = min(targets, key=lambda t: (stats[t]["seconds"], stats[t]["cases"]))
+            target = TARGETS[name]
+            raw = make_input(target, choosers[name])
+            path = Path(tmp) / f"input{target.suffix}"
+            path.write_bytes(raw)
+            t0 = time.monotonic()
+            try:
+                run_case(target, path, time_bound_s)
+            except Finding as finding:
+                saved = save_finding(out, name, target.suffix, raw, str(finding))
+                stats[name]["findings"] += 1
+                print(f"finding: {saved}: {str(finding).splitlines()[0]}", flush=True)
+            stats[name]["cases"] += 1
+            stats[name]["seconds"] += time.monotonic() - t0
     return stats
 
 

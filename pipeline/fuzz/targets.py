@@ -3,7 +3,8 @@
 Each target reads a (mutated) file the way the pipeline does. The contract (docs/ARCHITECTURE.md,
 "Errors and faults"): the reader returns a valid object or raises `UserError` naming the file; any other exception,
 an error that does not name the file, an invalid result or a read slower than the bound is a finding.
-The authors' release folder is fuzzed as a zip of a whole tiny release (pipeline/fuzz/release.py).
+The authors' release folder is fuzzed as a zip of a whole tiny release (pipeline/fuzz/release.py); the
+real-data ingest's archive and info.csv in pipeline/fuzz/corpus.py.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from typing import Callable
 import numpy as np
 
 from pipeline.errors import UserError
+from pipeline.fuzz import corpus as corpus_fuzz
 from pipeline.fuzz import mutate as mut
 from pipeline.fuzz import release as release_fuzz
 
@@ -392,6 +394,10 @@ TARGETS: dict[str, Target] = {
     "overrides": Target("overrides", ".args", _override_seeds, read_overrides_case, mut.TEXT, names_file=False),
     "hydra_overrides": Target("hydra_overrides", ".args", _hydra_seeds, read_hydra_case, mut.TEXT,
                               names_file=False),
+    # info.csv's errors may name a take's file in the corpus folder instead: read_info_case checks that itself
+    "info_csv": Target("info_csv", ".csv", corpus_fuzz.info_seeds, corpus_fuzz.read_info_case, mut.TEXT,
+                       names_file=False),
+    "archive": Target("archive", ".zip", corpus_fuzz.archive_seeds, corpus_fuzz.read_archive_case, mut.BINARY),
     # the error names a file inside the unpacked release, which read_release_case checks itself
     "release": Target("release", ".zip", release_fuzz.seeds, release_fuzz.read_release_case,
                       (release_fuzz.mutate_member,), max_steps=2, names_file=False),
