@@ -95,7 +95,9 @@ class Context:
         self.models = Path(paths["models"])
         self.fps = float(cfg["data"]["fps"])
         self.unseen_style = str(cfg["data"]["unseen_style"])
-        self.gt = read_gt_table(self.processed / "manifest.csv")
+        # the take files a data manifest may name: the corpus folder (synthetic or raw) and processed/ (mirrors)
+        folders = [cfg["data"]["raw_dir"], paths.get("synthetic"), paths["processed"]]
+        self.gt = read_gt_table(self.processed / "manifest.csv", [f for f in folders if f])
         self.style_of = dict(zip(self.gt["take"], self.gt["style"]))
         stats_path = self.processed / "features" / "stats.npz"
         if not stats_path.exists():

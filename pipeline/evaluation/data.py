@@ -109,8 +109,27 @@ class MotionCache:
 
 # ------------------------------------------------------------------------------------------ ground truth
 
-def read_gt_table(manifest_path: str | Path) -> pd.DataFrame:
-    """The ingest stage's manifest (take, style, bvh, wav, frames, seconds, split), paths as given."""
+def _inside(path: str | Path, folders: Iterable[Path]) -> bool:
+    """Whether `path` (symbolic links and `..` resolved) lies in one of `folders` (resolved)."""
+    p = Path(path).resolve()
+    return any(p == f or f in p.parents for f in folders)
+
+
+def _check_inside(table: pd.DataFrame, columns: Iterable[str], folders: Iterable[Path], what: str,
+                  source: Path) -> None:
+    """UserError naming the first row whose path in `columns` lies outside `folders` (paths from a CSV are data:
+    a manifest cannot send a stage to read, or score, a file elsewhere)."""
+    folders = [Path(f).resolve() for f in folders]
+    for column in columns:
+        for i, value in enumerate(table[column]):
+            if not _inside(value, folders):
+                raise UserError(f"line {i + 2}: {column} {str(value)!r} lies outside {what} "
+                                f"({', '.join(map(str, folders))})", source)
+
+
+def read_gt_table(manifest_path: str | Path, data_folders: Iterable[str | Path] | None = None) -> pd.DataFrame:
+    """The ingest stage's manifest (take, style, bvh, wav, frames, seconds, split), paths as given; with
+    `data_folders`, every take's files must lie inside one of them."""
     manifest_path = Path(manifest_path)
     if not manifest_path.exists():
         raise UserError("data manifest not found (run the ingest stage first)", manifest_path)
@@ -119,7 +138,10 @@ def read_gt_table(manifest_path: str | Path) -> pd.DataFrame:
     missing = [c for c in GT_COLUMNS if c not in table.columns]
     if missing:
         raise UserError(f"data manifest lacks columns {missing}", manifest_path)
-    return table.astype({"take": str, "style": str, "split": str})
+    table = table.astype({"take": str, "style": str, "split": str, "bvh": str, "wav": str})
+    if data_folders is not None:
+        _check_inside(table, ("bvh", "wav"), [Path(f) for f in data_folders], "the data folders", manifest_path)
+    return table
 
 
 def gt_motion(cache: MotionCache, row: Mapping[str, Any]) -> Motion:
@@ -162,6 +184,9 @@ def read_output_manifest(set_dir: str | Path, gt: pd.DataFrame) -> pd.DataFrame:
         raise UserError("output manifest has no rows", path)
     for key in ("file", "audio"):
         out[key] = [_resolve(v, set_dir) for v in out[key]]
+    # the clips scored are the set's own; the audio and style examples the corpus's (or copies in the set)
+    _check_inside(out, ("file",), [set_dir], "the output set's folder", path)
+    corpus = {set_dir.resolve(), *(Path(p).resolve().parent for p in (*gt["bvh"], *gt["wav"]))}
     takes = set(gt["take"])
     by_wav = {Path(w).stem: t for w, t in zip(gt["wav"], gt["take"])}
     by_bvh = {Path(b).stem: t for b, t in zip(gt["bvh"], gt["take"])}
@@ -178,6 +203,7 @@ def read_output_manifest(set_dir: str | Path, gt: pd.DataFrame) -> pd.DataFrame:
         style_takes.append(take)
     out["style_path"] = style_paths
     out["style_take"] = style_takes
+    _check_inside(out, ("audio", "style_path"), sorted(corpus), "the corpus and output folders", path)
     out["seed"] = pd.to_numeric(out["seed"], errors="raise").astype(int)
     for key in ("style_start", "style_stop"):
         if key in out:
