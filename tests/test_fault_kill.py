@@ -190,7 +190,27 @@ def test_every_stage_killed_at_a_random_moment_recovers_to_identical_outputs(ref
             break
         assert proc.returncode == -signal.SIGKILL, log.read_text()[-4000:]
     assert proc.returncode == 0
-    assert len(killed) >= len(durations) - 2, f"killed only {sorted(killed)} of {sorted(durations)}"
+    # A stage that finished before its moment came (a short one, or faster than in the reference run) is run
+    # again on its own and killed earlier, so that every stage is killed once.
+    for name in [n for n in durations if n not in killed]:
+        for attempt in range(3):
+            log = tmp_path / f"again-{name}-{attempt}.log"
+            handle = open(log, "w")
+            proc = subprocess.Popen([sys.executable, "-m", "dvc", "repro", "--force", "--single-item", name],
+                                    cwd=repo, env=_env(), stdout=handle, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
+            while proc.poll() is None and name not in _running(log):
+                time.sleep(POLL_S / 5)
+            time.sleep(rng.uniform(0.0, 0.3) * durations[name])
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                killed[name] = -1.0
+                _check_killed_outputs(repo, ref, outputs[name])
+                break
+        proc = _repro(repo, tmp_path / f"after-{name}.log")
+        assert proc.wait() == 0, (tmp_path / f"after-{name}.log").read_text()[-4000:]
+    assert sorted(killed) == sorted(durations), f"killed only {sorted(killed)} of {sorted(durations)}"
     assert _lock_outs(repo) == _lock_outs(ref)
     assert _temporaries(repo) == []
 
