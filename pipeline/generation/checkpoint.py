@@ -73,6 +73,24 @@ def _state_dict(state: Any, path: Path) -> dict[str, torch.Tensor]:
     return state
 
 
+def check_sizes(cfg: Any, state: dict[str, torch.Tensor]) -> None:
+    """ValueError for a model config no set of these weights can fill: a size beyond the weights' total count,
+    or more layers than tensors. Building even on the meta device loops once per layer, so a corrupt
+    `layers: 10**12` would hang there; every other size is then refused by its shapes, allocating nothing."""
+    numel = sum(int(t.numel()) for t in state.values())
+
+    def walk(node: Any, key: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{key}.{k}" if key else str(k))
+        elif isinstance(node, int) and not isinstance(node, bool):
+            bound = len(state) if key.rsplit(".", 1)[-1] == "layers" else numel
+            if node > bound:
+                raise ValueError(f"{key} = {node} is more than {bound} weights can hold")
+
+    walk(cfg, "")
+
+
 def _build(cfg: dict[str, Any], state: dict[str, torch.Tensor], path: Path) -> ZeroEGGS:
     """The model of `cfg` with `state` loaded; built on the meta device first, so that a corrupt config
     (a hidden size of 10**12) is refused by its shapes before any memory is allocated."""
@@ -80,6 +98,7 @@ def _build(cfg: dict[str, Any], state: dict[str, torch.Tensor], path: Path) -> Z
         dt = float(cfg.get("dt", 1.0 / 60.0))
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
+        check_sizes(cfg, state)
         with torch.device("meta"):
             probe = build_model(cfg, dt=dt)
         expected = {k: tuple(v.shape) for k, v in probe.state_dict().items()}

@@ -206,7 +206,11 @@ def _build_checked(cfg: dict[str, Any], ckpts: Mapping[str, importer.AuthorsChec
                    paths: Mapping[str, Path]) -> ZeroEGGS:
     """The model of `cfg`, after its shapes were checked against the release's tensors on the meta device: sizes
     in options.json that a corrupt file made absurd (10**12 units) are refused before any memory is allocated."""
+    from pipeline.generation.checkpoint import check_sizes
+
+    weights = {f"{role}.{k}": v for role, c in ckpts.items() for k, v in c.state_dict.items()}
     try:
+        check_sizes(cfg, weights)  # before the meta build: it loops once per layer
         with torch.device("meta"):
             probe = build_model(cfg)
     # the model code raises or asserts on impossible sizes (heads not dividing the width, zero layers)

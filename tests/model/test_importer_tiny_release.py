@@ -42,8 +42,11 @@ def test_a_tiny_release_imports(release, tmp_path):
 
 
 @pytest.mark.parametrize("key, value, match", [
-    ("speech_encoder.nhidden", 10**12, "speech_encoder.pt: .*shape"),  # refused by its shapes, nothing allocated
+    ("speech_encoder.nhidden", 10**12, "options.json: sizes do not make a model .*speech.hidden_dim"),
+    ("speech_encoder.nhidden", 16, "speech_encoder.pt: .*shape"),  # refused by its shapes, nothing allocated
     ("decoder.num_rnn_layers", 0, "options.json: net_opt.decoder.num_rnn_layers must be a positive integer"),
+    # building loops once per layer, even on the meta device: refused before, not a hang
+    ("decoder.num_rnn_layers", 10**12, "options.json: sizes do not make a model .*layers = 1000000000000"),
     ("style_encoder.nhidden", "8", "options.json: net_opt.style_encoder.nhidden must be a positive integer"),
 ])
 def test_absurd_sizes_are_refused(release, tmp_path, capsys, key, value, match):
