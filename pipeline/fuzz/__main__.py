@@ -48,10 +48,10 @@ def fuzz(minutes: float, targets: Sequence[str], seed: int, out: Path, time_boun
             # equal time, not equal counts: a BVH read takes a millisecond, a params.yaml override a second
             name = min(targets, key=lambda t: (stats[t]["seconds"], stats[t]["cases"]))
             target = TARGETS[name]
+            t0 = time.monotonic()  # the target's time includes making its input (a release: a few torch.saves)
             raw = make_input(target, choosers[name])
             path = Path(tmp) / f"input{target.suffix}"
             path.write_bytes(raw)
-            t0 = time.monotonic()
             try:
                 run_case(target, path, time_bound_s)
             except Finding as finding:
