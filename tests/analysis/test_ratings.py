@@ -81,7 +81,7 @@ def test_cli_bad_file_exits_2_with_one_line_and_writes_nothing(tmp_path):
 
 
 def test_package_imports_no_torch_and_only_the_stdlib_plumbing_of_pipeline():
-    plumbing = "('pipeline', 'pipeline.errors', 'pipeline.io', 'pipeline.cli')"
+    plumbing = "('pipeline', 'pipeline.errors', 'pipeline.io', 'pipeline.cli', 'pipeline.limits')"
     code = ("import sys, analysis.__main__, analysis.simulate, analysis.report, analysis.plots; "
             "bad = [m for m in sys.modules if m.split('.')[0] == 'torch' "
             f"or (m.split('.')[0] == 'pipeline' and m not in {plumbing})]; "
