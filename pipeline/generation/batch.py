@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from pipeline.errors import UserError, reason
 from pipeline.io import staged_files
+from pipeline.limits import check_file
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +74,7 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
     csv_path = Path(csv_path)
     if not csv_path.is_file():
         raise UserError("batch CSV not found", csv_path)
+    check_file(csv_path, "csv")
     try:
         table = pd.read_csv(csv_path, dtype=str, keep_default_na=False, skipinitialspace=True)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:

@@ -12,6 +12,7 @@ import torch
 
 from pipeline.errors import UserError, reason
 from pipeline.io import atomic_path
+from pipeline.limits import check_file
 from pipeline.model.zeggs import ZeroEGGS, build_model
 from pipeline.motion.skeleton import Skeleton
 
@@ -74,6 +75,24 @@ def _state_dict(state: Any, path: Path) -> dict[str, torch.Tensor]:
     return state
 
 
+def check_sizes(cfg: Any, state: dict[str, torch.Tensor]) -> None:
+    """ValueError for a model config no set of these weights can fill: a size beyond the weights' total count,
+    or more layers than tensors. Building even on the meta device loops once per layer, so a corrupt
+    `layers: 10**12` would hang there; every other size is then refused by its shapes, allocating nothing."""
+    numel = sum(int(t.numel()) for t in state.values())
+
+    def walk(node: Any, key: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{key}.{k}" if key else str(k))
+        elif isinstance(node, int) and not isinstance(node, bool):
+            bound = len(state) if key.rsplit(".", 1)[-1] == "layers" else numel
+            if node > bound:
+                raise ValueError(f"{key} = {node} is more than {bound} weights can hold")
+
+    walk(cfg, "")
+
+
 def _build(cfg: dict[str, Any], state: dict[str, torch.Tensor], path: Path) -> ZeroEGGS:
     """The model of `cfg` with `state` loaded; built on the meta device first, so that a corrupt config
     (a hidden size of 10**12) is refused by its shapes before any memory is allocated."""
@@ -81,6 +100,7 @@ def _build(cfg: dict[str, Any], state: dict[str, torch.Tensor], path: Path) -> Z
         dt = float(cfg.get("dt", 1.0 / 60.0))
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
+        check_sizes(cfg, state)
         with torch.device("meta"):
             probe = build_model(cfg, dt=dt)
         expected = {k: tuple(v.shape) for k, v in probe.state_dict().items()}
@@ -105,6 +125,7 @@ def save_checkpoint(path: Path, state: Mapping[str, Any]) -> None:
 
 def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dict[str, Any]:
     """Everything a checkpoint file holds (state dicts and plain values only: weights_only); UserError if unreadable."""
+    check_file(path, "checkpoint")
     try:
         # weights_only: a checkpoint is data, never code (a pickle's __reduce__ payload is refused unrun)
         return torch.load(path, map_location=device, weights_only=True)
