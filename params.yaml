@@ -628,6 +628,8 @@ train:
     divisor: 18.0
     std_match: 18.0
     std_match_reduce: blocks
+    energy_match: 0.0
+    energy_floor: 0.1
   kl:
     max_weight: 0.2
     center: 500

@@ -149,6 +149,8 @@ class LossFn:
         self.weights = dict(tcfg["loss"]["weights"])
         self.divisor = float(tcfg["loss"]["divisor"])
         self.std_w = float(tcfg["loss"]["std_match"])
+        self.energy_w = float(tcfg["loss"]["energy_match"])
+        self.energy_floor = float(tcfg["loss"]["energy_floor"]) if self.energy_w else None
         reduce = tcfg["loss"]["std_match_reduce"]
         if reduce not in STD_MATCH_REDUCE:
             raise UserError(f"train.loss.std_match_reduce must be one of {', '.join(STD_MATCH_REDUCE)}, got {reduce!r}")
@@ -164,15 +166,16 @@ class LossFn:
         target = {"pose": b["pose"], "root_pos": b["root_pos"], "root_rot": b["root_rot"]}
         pred = {k: out[k].float() for k in ("pose", "root_pos", "root_rot")}
         terms = reconstruction_terms(pred, target, b["gaze_target"], self.layout, self.parents, self.dt,
-                                     self.ancestors.to(b["pose"].device))
+                                     self.ancestors.to(b["pose"].device), self.energy_floor)
         kl = kl_divergence(out["mu"].float(), out["logvar"].float())
         kl_w = kl_weight(iteration, float(self.kl_cfg["max_weight"]), float(self.kl_cfg["center"]),
                          float(self.kl_cfg["growth"]))
         sm = std_match(pred["pose"], target["pose"], self.model.anim_output_mean,
                        self.model.anim_output_std, self.std_blocks) if self.std_w else None
-        loss = total_loss(terms, self.weights, self.divisor, kl, kl_w, sm, self.std_w)
-        parts = {k: float(self.weights[k]) * v.item() / self.divisor for k, v in terms.items()}
-        parts.update(kl=kl.item(), kl_weight=kl_w, std_match=0.0 if sm is None else sm.item(), loss=loss.item())
+        loss = total_loss(terms, self.weights, self.divisor, kl, kl_w, sm, self.std_w, self.energy_w)
+        parts = {k: float(self.weights[k]) * terms[k].item() / self.divisor for k in TERMS}
+        parts.update(kl=kl.item(), kl_weight=kl_w, std_match=0.0 if sm is None else sm.item(),
+                     energy_match=terms["energy"].item() if "energy" in terms else 0.0, loss=loss.item())
         return loss, parts
 
     def reconstruction(self, pred: Mapping[str, torch.Tensor], b: Mapping[str, torch.Tensor]) -> float:
@@ -439,7 +442,7 @@ def _finish(cfg: Mapping[str, Any], variant: str, out: Path, model: ZeroEGGS, lo
             np.savez(f, **store.stats)
     with atomic_path(out / "takes.csv") as tmp:  # what this model trained on and held out
         takes_table(store.clips, exclude).to_csv(tmp, index=False)
-    columns = ["iter", "loss", "lr", "kl", "kl_weight", "std_match", *TERMS]
+    columns = ["iter", "loss", "lr", "kl", "kl_weight", "std_match", "energy_match", *TERMS]
     with atomic_path(out / "plots" / "loss.csv") as tmp:
         lines = [",".join(columns)] + [",".join(f"{h.get(c, float('nan')):.6g}" for c in columns) for h in history]
         tmp.write_text("\n".join(lines) + "\n")

@@ -33,6 +33,11 @@ loss:
   # then over the six blocks, so the 3 root-velocity dims that carry body sway weigh as much as 225 joint ones).
   # Averaged over all dims, the root velocity was 3/1131 of the term and sway following stayed at 0.65-0.69.
   std_match_reduce: blocks
+  # Weight of the per-window energy term (0 disables it): per joint, the RMS speed and acceleration of the
+  # character-space positions over the window against the target's, relative (pipeline/model/losses.py,
+  # energy_match). Divided by `divisor` like the other terms.
+  energy_match: 0.0
+  energy_floor: 0.1               # a joint's scale is at least this x the mean over joints (still feet)
 kl:                               # weight = min(max_weight, logistic(growth * (iteration - center)))
   max_weight: 0.2
   center: 500

@@ -25,6 +25,8 @@ loss:
   divisor: 18.0
   std_match: 0.0                  # not in the paper
   std_match_reduce: dims
+  energy_match: 0.0               # not in the paper
+  energy_floor: 0.1
 kl:
   max_weight: 0.2
   center: 7500

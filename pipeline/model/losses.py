@@ -141,8 +141,10 @@ def _l1_fd(d: torch.Tensor, dt: float) -> torch.Tensor:
 
 def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, torch.Tensor],
                          gaze_target: torch.Tensor, layout, parents: Sequence[int], dt: float,
-                         ancestors: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-    """The 17 unweighted L1 terms (TERMS order) between predicted and target sequences, frames 1..T-1."""
+                         ancestors: torch.Tensor | None = None, energy_floor: float | None = None
+                         ) -> dict[str, torch.Tensor]:
+    """The 17 unweighted L1 terms (TERMS order) between predicted and target sequences, frames 1..T-1;
+    with `energy_floor`, also `energy` (`energy_match` of the character-space joint positions)."""
     if ancestors is None:
         ancestors = ancestor_matrix(parents)
     ancestors = ancestors.to(pred["pose"].dtype)
@@ -155,7 +157,8 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
         tgt = {k: target[k].to(pred[k].dtype) for k in ("pose", "root_pos", "root_rot")}
         w = CharacterState(*args(tgt), layout, parents, ancestors, tgt["root_rot"][:, :-1])
     d_lpos, d_ltxy, d_cpos, d_cmat = o.lpos - w.lpos, o.ltxy - w.ltxy, o.cpos - w.cpos, o.cmat - w.cmat
-    return {
+    extra = {} if energy_floor is None else {"energy": energy_match(o.cpos, w.cpos, dt, energy_floor)}
+    return extra | {
         "root_pos": _l1(o.root_pos, w.root_pos),
         "root_rot": _l1(o.root_mat, w.root_mat),
         "root_vel": _l1(o.root_vel, w.root_vel),
@@ -174,6 +177,30 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
         "cdvt": _l1_fd(d_cmat, dt),
         "gaze": _l1(o.facing(gaze_target), w.facing(gaze_target)),
     }
+
+
+def _rms_derivative(x: torch.Tensor, dt: float, order: int) -> torch.Tensor:
+    """Per joint RMS over frames of the `order`-th finite difference of positions (B, T, J, 3) -> (B, J)."""
+    for _ in range(order):
+        x = (x[:, 1:] - x[:, :-1]) / dt
+    return x.square().sum(dim=-1).mean(dim=1).clamp_min(1e-12).sqrt()
+
+
+def energy_match(pred_cpos: torch.Tensor, target_cpos: torch.Tensor, dt: float, floor: float) -> torch.Tensor:
+    """Relative L1 between per-window joint speed and acceleration RMS of prediction and target (B, T, J, 3).
+
+    Like `std_match`, a phase-free match: L1 on positions pulls strokes of uncertain timing toward their average,
+    which is calmer than any take; this asks each joint to move with the target window's energy. Errors are
+    relative to the batch's mean target value per joint, at least `floor` x the mean over joints (a joint that
+    is still in the data, the feet, then weighs like a slow one instead of without bound).
+    """
+    out = []
+    for order in (1, 2):
+        p, t = _rms_derivative(pred_cpos, dt, order), _rms_derivative(target_cpos, dt, order)
+        scale = t.mean(dim=0)
+        scale = torch.maximum(scale, floor * scale.mean()).detach()
+        out.append(((p - t).abs() / scale).mean())
+    return torch.stack(out).mean()
 
 
 STD_MATCH_REDUCE = ("dims", "blocks")
@@ -205,11 +232,14 @@ def std_match(pred_pose: torch.Tensor, target_pose: torch.Tensor, out_mean: torc
 
 def total_loss(terms: Mapping[str, torch.Tensor], weights: Mapping[str, float], divisor: float,
                kl: torch.Tensor | None = None, kl_w: float = 0.0, std_term: torch.Tensor | None = None,
-               std_w: float = 0.0) -> torch.Tensor:
-    """(sum of weighted terms + KL weight x KL + std weight x std term) / divisor."""
+               std_w: float = 0.0, energy_w: float = 0.0) -> torch.Tensor:
+    """(sum of weighted terms + KL weight x KL + std weight x std term + energy weight x terms' `energy`)
+    / divisor."""
     loss = sum(float(weights[k]) * terms[k] for k in TERMS)
     if kl is not None:
         loss = loss + kl_w * kl
     if std_term is not None and std_w:
         loss = loss + std_w * std_term
+    if energy_w:
+        loss = loss + energy_w * terms["energy"]
     return loss / divisor

@@ -44,10 +44,11 @@ def sample_embedding(mu: torch.Tensor, logvar: torch.Tensor, temperature: float 
 
 
 class StyleEncoder(nn.Module):
-    """Conv stages, positional encoding, one FFT block, masked mean pooling into (mu, logvar)."""
+    """Conv stages, positional encoding, one FFT block, masked mean pooling into (mu, logvar) (plus, with
+    `linear_skip`, a linear map of the mean input frame added to mu)."""
 
     def __init__(self, input_dim: int, hidden_dim: int, embedding_dim: int, heads: int,
-                 conv_dropout: float, attn_dropout: float, kernel_size: int = 3) -> None:
+                 conv_dropout: float, attn_dropout: float, kernel_size: int = 3, linear_skip: bool = False) -> None:
         super().__init__()
         model_dim = 2 * embedding_dim  # mu and log sigma^2 side by side
         pad = kernel_size // 2
@@ -64,6 +65,12 @@ class StyleEncoder(nn.Module):
         self.ff_conv2 = nn.Conv1d(model_dim, model_dim, kernel_size, padding=pad)
         self.ff_dropout = nn.Dropout(attn_dropout)
         self.ff_norm = nn.LayerNorm(model_dim)
+        # linear_skip (not in the paper): mu gains a linear map of the example's mean input frame. The conv,
+        # LayerNorm and attention path saturates outside the training styles; a linear path keeps an unseen
+        # posture (hands higher than any training style) proportionally further out. Zero at the start.
+        self.linear_skip = nn.Linear(input_dim, embedding_dim, bias=False) if linear_skip else None
+        if self.linear_skip is not None:
+            nn.init.zeros_(self.linear_skip.weight)
 
     @staticmethod
     def _conv(conv: nn.Conv1d, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
@@ -104,4 +111,7 @@ class StyleEncoder(nn.Module):
         x = self.ff_norm(self.ff_dropout(ff) + x) * keep
 
         pooled = x.sum(dim=1) / lengths[:, None].to(x.dtype)
-        return pooled[:, : self.embedding_dim], pooled[:, self.embedding_dim:]
+        mu = pooled[:, : self.embedding_dim]
+        if self.linear_skip is not None:
+            mu = mu + self.linear_skip((anim * keep).sum(dim=1) / lengths[:, None].to(anim.dtype))
+        return mu, pooled[:, self.embedding_dim:]

@@ -107,7 +107,7 @@ class ZeroEGGS(nn.Module):
                             f"got {self.gaze_zero!r}")
         self.style_encoder = StyleEncoder(self.layout.input_dim, style["hidden_dim"], style["embedding_dim"],
                                           style["heads"], style["conv_dropout"], style["attn_dropout"],
-                                          style.get("kernel_size", 3))
+                                          style.get("kernel_size", 3), bool(style.get("linear_skip", False)))
         self.generator = GestureGenerator(self.layout.input_dim, self.layout.output_dim, speech["output_dim"],
                                           style["embedding_dim"], generator["hidden_dim"], generator["layers"],
                                           generator["init_hidden_dim"], bool(generator.get("zero_init_output", False)),

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import torch
 
-from pipeline.model.losses import (TERMS, CharacterState, ancestor_matrix, kl_divergence, kl_weight,
+from pipeline.model.losses import (TERMS, CharacterState, ancestor_matrix, energy_match, kl_divergence, kl_weight,
                                    reconstruction_terms, std_match, total_loss)
 from pipeline.model.zeggs import PoseLayout
 from pipeline.motion import features
@@ -101,3 +101,20 @@ def test_std_match_of_a_constant_prediction_has_a_finite_gradient():
     assert torch.isfinite(pred.grad).all()
     expected = (target[:, 1:].std(dim=1) / 2.0).mean()
     assert torch.allclose(term, expected, atol=1e-6)
+
+
+def test_energy_match_sees_a_calmer_motion_whatever_its_phase():
+    t = torch.linspace(0, 4, 120)
+    wave = lambda phase: torch.stack([torch.sin(5 * t + phase), torch.zeros_like(t), torch.zeros_like(t)], -1)  # noqa: E731
+    target = torch.stack([wave(0.0), wave(1.0), torch.zeros(120, 3)], dim=1)[None]   # (1, T, 3 joints, 3)
+    shifted = torch.stack([wave(2.0), wave(-1.0), torch.zeros(120, 3)], dim=1)[None]
+    assert energy_match(shifted, target, 1 / 60, 0.1).item() < 0.02  # same energy, other phase: (almost) no error
+    calm = (0.4 * target).requires_grad_()
+    term = energy_match(calm, target, 1 / 60, 0.1)
+    assert term.item() > 0.35  # 60 % too little speed and acceleration on two of three joints
+    term.backward()
+    assert torch.isfinite(calm.grad).all()
+    # the still joint: its scale is floored, so a small motion there costs a bounded amount
+    moving = target.clone()
+    moving[:, :, 2] = 0.01 * wave(0.0)
+    assert 0 < energy_match(moving, target, 1 / 60, 0.1).item() < 1.0

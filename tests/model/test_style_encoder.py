@@ -72,3 +72,20 @@ def test_temperature_scales_sigma():
     a = sample_embedding(mu, logvar, 1.0, torch.Generator().manual_seed(5))
     b = sample_embedding(mu, logvar, 1.0, torch.Generator().manual_seed(5))
     assert torch.equal(a, b)
+
+
+def test_linear_skip_moves_mu_in_proportion_to_the_mean_frame_and_keeps_padding_out():
+    torch.manual_seed(3)
+    enc = StyleEncoder(12, 16, 4, heads=2, conv_dropout=0.0, attn_dropout=0.0, linear_skip=True).eval()
+    x = torch.randn(1, 30, 12)
+    with torch.no_grad():
+        base, logvar0 = enc(x)  # zero-initialised: the skip adds nothing yet
+        torch.manual_seed(4)
+        plain = StyleEncoder(12, 16, 4, heads=2, conv_dropout=0.0, attn_dropout=0.0).eval()
+        enc.linear_skip.weight.normal_()
+        mu, logvar = enc(x)
+        assert torch.allclose(mu - base, x.mean(dim=1) @ enc.linear_skip.weight.t(), atol=1e-5)
+        assert torch.equal(logvar, logvar0)
+        padded = torch.cat([x, torch.full((1, 10, 12), 50.0)], dim=1)
+        assert torch.allclose(enc(padded, torch.tensor([30]))[0], mu, atol=1e-5)
+    assert not hasattr(plain, "linear_skip") or plain.linear_skip is None
