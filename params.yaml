@@ -660,6 +660,12 @@ generate:
   samples: 1
   first_pose: example
   blend_in_seconds: 0.3
+  foot_lock:
+    enabled: true
+    contact_height: 5.0
+    contact_speed: 30.0
+    max_drift: 10.0
+    blend_s: 0.2
   gaze_target: ahead
   pca:
     component: null

@@ -41,6 +41,7 @@ from pipeline.errors import UserError
 from pipeline.generation.checkpoint import load_checkpoint
 from pipeline.generation.blend_in import blend_in
 from pipeline.generation.decoder import PRECISIONS, FusedDecoder
+from pipeline.generation.foot_lock import foot_lock
 from pipeline.generation.style import (LABELS_FILE, PCA, LabelTable, Posterior, StyleExample, blend,
                                        encode_examples, fit_pca, load_example, load_labels, read_motion,
                                        transition_schedule)
@@ -332,15 +333,26 @@ class Generator:
         outs = self.run(np.broadcast_to(speech, (samples,) + speech.shape), style_batch,
                         np.broadcast_to(pose0, (samples, len(pose0))), gaze)
         template = next((p.example.bvh for p in posteriors if p.example is not None), None)
+        lock = g.get("foot_lock")  # absent from configs written before it existed: off
         results = []
         for k, (out, track) in enumerate(zip(outs, tracks)):
             quats, positions = decode(out["pose"], self.skeleton.num_joints, out["root_pos"].astype(np.float64),
                                       out["root_rot"].astype(np.float64), self.hips)
             quats, positions = blend_in(quats, positions, blend)
+            if lock is not None and lock.enabled:
+                quats = self.lock_feet(quats, positions, template, lock)
             results.append(Result(out["pose"], out["root_pos"], out["root_rot"], quats, positions, track, seed + k,
                                   template))
         log.info("generated %d x %d frames (%s)", samples, n_frames, ", ".join(p.source for p in posteriors))
         return results
+
+    def lock_feet(self, quats: np.ndarray, positions: np.ndarray, template: bvh_mod.BVH | None,
+                  cfg: Any) -> np.ndarray:
+        """`generate.foot_lock` on one take, with the bone offsets its BVH will be written with."""
+        offsets = template.offsets if template is not None else self.skeleton.offsets
+        bones = np.broadcast_to(offsets, positions.shape).copy()
+        bones[:, self.hips] = positions[:, self.hips]  # only the hips carry a position channel
+        return foot_lock(quats, bones, list(self.skeleton.names), self.skeleton.parents, 1.0 / self.fps, cfg)
 
     @property
     def hips(self) -> int:

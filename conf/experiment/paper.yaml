@@ -11,6 +11,8 @@ features:
 generate:
   first_pose: example            # the style example's first frame (the authors' default first pose)
   blend_in_seconds: 0.0          # no fade from the first pose: the network's own first frames
+  foot_lock:
+    enabled: false               # the network's own feet (foot locking is not in the paper)
   gaze_target: first_pose        # the median look-at point of the first-pose clip (the authors' generate.py)
   blend_seconds: 0.0             # transitions switch style at once, piecewise over time (DESIGN.md section 5)
   stage:

@@ -14,6 +14,17 @@ seed: 1234
 samples: 1             # sample k uses seed + k; with more than one, `_k` is added to the file names
 first_pose: example    # example (the first style clip's first frame) | mean (training mean pose) | a BVH path
 blend_in_seconds: 0.3  # fade out the jump from the first pose to the first generated frame over this (0: off)
+# Foot locking after generation (pipeline/generation/foot_lock.py; not in the paper): where a foot is in ground
+# contact its ankle and toe are pinned and the leg reaches them by two-bone IK. Offline only (the streaming
+# server sends frames as they are made). Contact: within contact_height cm of the foot's lowest point and slower
+# than contact_speed cm/s; a pin is renewed (a small step) once the foot has drifted max_drift cm from it; pins
+# are eased in and out over blend_s seconds.
+foot_lock:
+  enabled: true
+  contact_height: 5.0
+  contact_speed: 30.0
+  max_drift: 10.0
+  blend_s: 0.2
 # Where the character looks (the decoder's gaze input, DESIGN.md section 2): `ahead` = a point
 # features.gaze_distance straight ahead of the start; `first_pose` = the median look-at point of the clip that
 # gives the first pose, as the authors' generation (straight ahead for the mean pose). Not in the paper.

@@ -1,0 +1,143 @@
+"""Foot locking after generation (not in the paper; `generate.foot_lock`, off in experiment=paper).
+
+The decoder's feet drift by a few cm/s while they should stand still. Where a foot is in ground contact
+(near its lowest height in the take and slower than `contact_speed`), its ankle and toe are pinned where the
+contact began (a new pin where the drift from it exceeds `max_drift`: a small step), the pins are eased in and
+out over `blend_s`, and the leg reaches them by analytic two-bone IK (hip and knee rotations; the knee bends in
+the plane the network gave it); the ankle then turns so the toe meets its pin. Everything above the hips is
+left as generated.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from pipeline.motion import rotations as rot
+from pipeline.motion.kinematics import fk
+
+_EPS = 1e-8
+
+
+@dataclass(frozen=True)
+class Leg:
+    """Joint indices of one leg: hip (upper leg), knee, ankle and toe."""
+
+    hip: int
+    knee: int
+    ankle: int
+    toe: int
+
+
+def find_legs(names: Sequence[str], parents: Sequence[int]) -> list[Leg]:
+    """Legs of a skeleton: every `*Foot` joint whose parent chain gives knee and hip and which has a `*Toe*` child."""
+    legs = []
+    for j, name in enumerate(names):
+        plain = name.split(":")[-1].lower()
+        if not plain.endswith("foot") or parents[j] < 0 or parents[parents[j]] < 0:
+            continue
+        toes = [k for k, p in enumerate(parents) if p == j and "toe" in names[k].lower()]
+        if toes:
+            legs.append(Leg(hip=int(parents[parents[j]]), knee=int(parents[j]), ankle=j, toe=toes[0]))
+    return legs
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), _EPS)
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.arccos(np.clip(np.sum(_unit(u) * _unit(v), axis=-1), -1.0, 1.0))
+
+
+def contact_frames(pos: np.ndarray, dt: float, height: float, speed: float, up: int = 1) -> np.ndarray:
+    """Frames (F,) where a joint's track (F, 3) is within `height` of its lowest point and slower than `speed`."""
+    h = pos[:, up] - pos[:, up].min()
+    v = np.linalg.norm(np.diff(pos, axis=0), axis=-1) / dt
+    v = np.concatenate([v[:1], np.maximum(v[1:], v[:-1]), v[-1:]]) if len(v) else np.zeros(len(pos))
+    return (h < height) & (v < speed)
+
+
+def pin_targets(pos: np.ndarray, contact: np.ndarray, max_drift: float) -> np.ndarray:
+    """Per frame: where the joint is pinned (the position where its contact run began, renewed where the joint
+    has drifted more than `max_drift` from it), or its own position outside contact."""
+    out = pos.copy()
+    frames = len(pos)
+    t = 0
+    while t < frames:  # one pass per pin, not per frame
+        if not contact[t]:
+            nxt = np.flatnonzero(contact[t:])
+            if not nxt.size:
+                break
+            t += int(nxt[0])
+        run_end = t + (int(np.flatnonzero(~contact[t:])[0]) if (~contact[t:]).any() else frames - t)
+        drift = np.linalg.norm(pos[t:run_end] - pos[t], axis=-1)
+        far = np.flatnonzero(drift > max_drift)
+        stop = t + int(far[0]) if far.size else run_end
+        out[t:stop] = pos[t]
+        t = stop
+    return out
+
+
+def ease(track: np.ndarray, frames: int) -> np.ndarray:
+    """Moving Hann-window average over time (F, ...) with edge padding: pins switch smoothly."""
+    if frames < 2 or len(track) < 2:
+        return track
+    w = np.hanning(frames + 2)[1:-1]
+    w /= w.sum()
+    pad = frames // 2
+    padded = np.concatenate([np.repeat(track[:1], pad, 0), track, np.repeat(track[-1:], frames - 1 - pad, 0)])
+    flat = padded.reshape(len(padded), -1)
+    out = np.stack([np.convolve(flat[:, k], w, mode="valid") for k in range(flat.shape[1])], axis=-1)
+    return out.reshape(track.shape)
+
+
+def two_bone_ik(gq: np.ndarray, gp: np.ndarray, lq: np.ndarray, leg: Leg, target: np.ndarray,
+                parents: Sequence[int]) -> np.ndarray:
+    """Local rotations (F, J, 4) with the leg's hip and knee turned so that the ankle reaches `target` (F, 3)."""
+    a, b, c = gp[:, leg.hip], gp[:, leg.knee], gp[:, leg.ankle]
+    lab, lcb = np.linalg.norm(b - a, axis=-1), np.linalg.norm(b - c, axis=-1)
+    lat = np.clip(np.linalg.norm(target - a, axis=-1), np.abs(lab - lcb) + 1e-3, lab + lcb - 1e-3)
+    ac_ab_0, ba_bc_0, ac_at_0 = _angle(c - a, b - a), _angle(a - b, c - b), _angle(c - a, target - a)
+    ac_ab_1 = np.arccos(np.clip((lcb ** 2 - lab ** 2 - lat ** 2) / (-2.0 * lab * lat), -1.0, 1.0))
+    ba_bc_1 = np.arccos(np.clip((lat ** 2 - lab ** 2 - lcb ** 2) / (-2.0 * lab * lcb), -1.0, 1.0))
+    bend = np.cross(c - a, b - a)
+    straight = np.linalg.norm(bend, axis=-1) < 1e-6
+    if straight.any():  # a straight leg has no bend plane: use the take's mean one
+        bend[straight] = _unit(bend[~straight].mean(axis=0)) if (~straight).any() else np.array([1.0, 0.0, 0.0])
+    bend = _unit(bend)
+    aim = np.cross(c - a, target - a)
+    aim = np.where(np.linalg.norm(aim, axis=-1, keepdims=True) < 1e-9, bend, _unit(aim))
+    ia, ib = rot.quat_inv(gq[:, leg.hip]), rot.quat_inv(gq[:, leg.knee])
+    r0 = rot.quat_from_angle_axis(rot.quat_rotate(ia, bend) * (ac_ab_1 - ac_ab_0)[:, None])
+    r1 = rot.quat_from_angle_axis(rot.quat_rotate(ib, bend) * (ba_bc_1 - ba_bc_0)[:, None])
+    r2 = rot.quat_from_angle_axis(rot.quat_rotate(ia, aim) * ac_at_0[:, None])
+    out = lq.copy()
+    out[:, leg.hip] = rot.quat_normalize(rot.quat_mul(lq[:, leg.hip], rot.quat_mul(r0, r2)))
+    out[:, leg.knee] = rot.quat_normalize(rot.quat_mul(lq[:, leg.knee], r1))
+    return out
+
+
+def foot_lock(quats: np.ndarray, positions: np.ndarray, names: Sequence[str], parents: Sequence[int], dt: float,
+              cfg: Mapping[str, float]) -> np.ndarray:
+    """Local rotations (F, J, 4) of a take with its feet pinned in ground contact (positions are unchanged)."""
+    legs = find_legs(names, parents)
+    if not legs or len(quats) < 3:
+        return quats
+    height, speed = float(cfg["contact_height"]), float(cfg["contact_speed"])
+    drift, blend = float(cfg["max_drift"]), int(round(float(cfg["blend_s"]) / dt))
+    lq = np.asarray(quats, dtype=np.float64).copy()
+    for leg in legs:
+        gq, gp = fk(lq, positions, parents)
+        pins = {}
+        for joint in (leg.ankle, leg.toe):
+            track = gp[:, joint]
+            pins[joint] = ease(pin_targets(track, contact_frames(track, dt, height, speed), drift), blend)
+        lq = two_bone_ik(gq, gp, lq, leg, pins[leg.ankle], parents)
+        gq, gp = fk(lq, positions, parents)
+        # turn the ankle (in world space) so that the toe meets its pin, then back into the knee's space
+        turn = rot.quat_between(gp[:, leg.toe] - gp[:, leg.ankle], pins[leg.toe] - gp[:, leg.ankle])
+        world = rot.quat_mul(turn, gq[:, leg.ankle])
+        lq[:, leg.ankle] = rot.quat_normalize(rot.quat_mul(rot.quat_inv(gq[:, leg.knee]), world))
+    return lq.astype(quats.dtype)
