@@ -580,6 +580,7 @@ model:
     attn_dropout: 0.1
     kernel_size: 3
     gaze_zero: normalised
+    linear_skip: false
   generator:
     hidden_dim: 192
     layers: 1
@@ -661,11 +662,12 @@ generate:
   first_pose: example
   blend_in_seconds: 0.3
   foot_lock:
-    enabled: true
+    enabled: false
     contact_height: 5.0
     contact_speed: 30.0
     max_drift: 10.0
     blend_s: 0.2
+    step_lift: 8.0
   gaze_target: ahead
   pca:
     component: null

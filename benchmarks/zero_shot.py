@@ -3,6 +3,7 @@ sets from it and print the figures that decide the default recipe as key=value l
 
     python benchmarks/zero_shot.py OUT [--variant no_oration] [--no-train] [override ...]
 
+`--sets unseen` scores the unseen style's take alone (a few minutes instead of half an hour on a loaded machine).
 Overrides are the dotted keys of params.yaml (`train.iters=600`, `model.style.linear_skip=true`,
 `generate.foot_lock.enabled=false`); the run writes only under OUT (models/, outputs/). Both sets come from the
 one model (the default pipeline scores `heldout` with the `all` model), so one training run measures the
@@ -37,8 +38,9 @@ def main() -> None:
     ap.add_argument("out", type=Path)
     ap.add_argument("--variant", default="no_oration")
     ap.add_argument("--no-train", action="store_true", help="reuse OUT/models/VARIANT/checkpoint.pt")
+    ap.add_argument("--sets", default="unseen,heldout", help="output sets to generate and score (unseen first)")
     ap.add_argument("overrides", nargs="*")
-    args = ap.parse_args()
+    args = ap.parse_intermixed_args()
     logging.basicConfig(level=logging.WARNING)
     torch.set_num_threads(1)
     out: Path = args.out
@@ -53,19 +55,19 @@ def main() -> None:
         tm = train(cfg, args.variant, out_dir=models / args.variant)
         res["train_s"] = time.perf_counter() - t0
         res["s_per_iter"] = float(tm.get("s_per_iter_this_run", float("nan")))
+    sets = [s for s in args.sets.split(",") if s]
     t0 = time.perf_counter()
-    for name in ("unseen", "heldout"):
+    for name in sets:
         generate_set(name, cfg)
     res["generate_s"] = time.perf_counter() - t0
     ctx = Context(OmegaConf.to_container(cfg, resolve=True))
-    unseen, _ = evaluate_set(ctx, "unseen")
-    held, _ = evaluate_set(ctx, "heldout")
-    res.update({f"unseen.{k}": unseen[k] for k in KEYS_UNSEEN})
-    res.update({f"heldout.{k}": held[k] for k in KEYS_SET})
-    res.update({f"heldout.{k}": held[k] for k in held if k.startswith("style_corr_") and not isinstance(held[k], dict)})
-    res["accel_ratio"] = held["accel"] / held["accel_gt"]
-    res["diversity_ratio"] = held["diversity"] / held["diversity_gt"]
-    res["fd_kinetic_ratio"] = held["fd_kinetic"] / held["fd_kinetic_gt"]
+    for name in sets:
+        m, _ = evaluate_set(ctx, name)
+        keys = KEYS_UNSEEN + KEYS_SET if name == "unseen" else KEYS_SET
+        res.update({f"{name}.{k}": m[k] for k in keys})
+        res.update({f"{name}.{k}": m[k] for k in m if k.startswith("style_corr_") and not isinstance(m[k], dict)})
+        for k in ("accel", "diversity", "fd_kinetic"):
+            res[f"{name}.{k}_ratio"] = m[k] / m[f"{k}_gt"]
     (out / "metrics.json").write_text(json.dumps({k: (bool(v) if isinstance(v, bool) else float(v))
                                                   for k, v in res.items()}, indent=1) + "\n")
     for k, v in res.items():

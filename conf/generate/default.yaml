@@ -17,14 +17,15 @@ blend_in_seconds: 0.3  # fade out the jump from the first pose to the first gene
 # Foot locking after generation (pipeline/generation/foot_lock.py; not in the paper): where a foot is in ground
 # contact its ankle and toe are pinned and the leg reaches them by two-bone IK. Offline only (the streaming
 # server sends frames as they are made). Contact: within contact_height cm of the foot's lowest point and slower
-# than contact_speed cm/s; a pin is renewed (a small step) once the foot has drifted max_drift cm from it; pins
-# are eased in and out over blend_s seconds.
+# than contact_speed cm/s; a pin is renewed (a small step, the foot raised by step_lift cm on the way) once the
+# foot has drifted max_drift cm from it; pins are eased in and out over blend_s seconds.
 foot_lock:
-  enabled: true
+  enabled: false
   contact_height: 5.0
   contact_speed: 30.0
   max_drift: 10.0
   blend_s: 0.2
+  step_lift: 8.0
 # Where the character looks (the decoder's gaze input, DESIGN.md section 2): `ahead` = a point
 # features.gaze_distance straight ahead of the start; `first_pose` = the median look-at point of the clip that
 # gives the first pose, as the authors' generation (straight ahead for the mean pose). Not in the paper.

@@ -1,11 +1,12 @@
-"""Foot locking after generation (not in the paper; `generate.foot_lock`, off in experiment=paper).
+"""Foot locking after generation (not in the paper; an option, `generate.foot_lock.enabled`).
 
 The decoder's feet drift by a few cm/s while they should stand still. Where a foot is in ground contact
 (near its lowest height in the take and slower than `contact_speed`), its ankle and toe are pinned where the
-contact began (a new pin where the drift from it exceeds `max_drift`: a small step), the pins are eased in and
-out over `blend_s`, and the leg reaches them by analytic two-bone IK (hip and knee rotations; the knee bends in
-the plane the network gave it); the ankle then turns so the toe meets its pin. Everything above the hips is
-left as generated.
+contact began (a new pin where the drift from it exceeds `max_drift`: a small step, the foot raised by
+`step_lift` on the way), the pins are eased in and out over `blend_s`, and the leg reaches them by analytic
+two-bone IK (hip and knee rotations; the knee bends in the plane the network gave it); the ankle then turns
+so the toe meets its pin. Everything above the hips is left as generated. Off by default: the steps are
+outside a corpus whose feet never move (README, issue 17).
 """
 from __future__ import annotations
 
@@ -93,6 +94,16 @@ def ease(track: np.ndarray, frames: int) -> np.ndarray:
     return out.reshape(track.shape)
 
 
+def step_lift(pins: np.ndarray, dt: float, height: float, speed: float, up: int = 1) -> np.ndarray:
+    """Eased pins (F, 3) with the foot raised while it moves between two of them: `height` cm once it moves
+    faster than `speed` cm/s, in proportion below that (a step lifts the foot; it does not skate)."""
+    v = np.linalg.norm(np.diff(np.delete(pins, up, axis=-1), axis=0), axis=-1) / dt
+    v = np.concatenate([v[:1], 0.5 * (v[1:] + v[:-1]), v[-1:]]) if len(v) else np.zeros(len(pins))
+    out = pins.copy()
+    out[:, up] += height * np.clip(v / max(speed, _EPS), 0.0, 1.0)
+    return out
+
+
 def two_bone_ik(gq: np.ndarray, gp: np.ndarray, lq: np.ndarray, leg: Leg, target: np.ndarray,
                 parents: Sequence[int]) -> np.ndarray:
     """Local rotations (F, J, 4) with the leg's hip and knee turned so that the ankle reaches `target` (F, 3)."""
@@ -127,13 +138,15 @@ def foot_lock(quats: np.ndarray, positions: np.ndarray, names: Sequence[str], pa
         return quats
     height, speed = float(cfg["contact_height"]), float(cfg["contact_speed"])
     drift, blend = float(cfg["max_drift"]), int(round(float(cfg["blend_s"]) / dt))
+    lift = float(cfg["step_lift"])
     lq = np.asarray(quats, dtype=np.float64).copy()
     for leg in legs:
         gq, gp = fk(lq, positions, parents)
         pins = {}
         for joint in (leg.ankle, leg.toe):
             track = gp[:, joint]
-            pins[joint] = ease(pin_targets(track, contact_frames(track, dt, height, speed), drift), blend)
+            eased = ease(pin_targets(track, contact_frames(track, dt, height, speed), drift), blend)
+            pins[joint] = step_lift(eased, dt, lift, speed)
         lq = two_bone_ik(gq, gp, lq, leg, pins[leg.ankle], parents)
         gq, gp = fk(lq, positions, parents)
         # turn the ankle (in world space) so that the toe meets its pin, then back into the knee's space

@@ -11,7 +11,7 @@ from pipeline.motion import rotations as rot
 from pipeline.motion.kinematics import fk
 
 DT = 1.0 / 60.0
-CFG = {"contact_height": 5.0, "contact_speed": 30.0, "max_drift": 10.0, "blend_s": 0.2}
+CFG = {"contact_height": 5.0, "contact_speed": 30.0, "max_drift": 10.0, "blend_s": 0.2, "step_lift": 8.0}
 
 
 def _standing(frames: int, drift_cm_s: float) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray]:
@@ -63,6 +63,10 @@ def test_a_foot_that_drifts_too_far_takes_a_step_instead_of_stretching_the_leg()
     assert np.abs(after[-1, ankle] - before[-1, ankle]).max() < CFG["max_drift"] + 1.0
     speed = np.linalg.norm(np.diff(after[:, ankle], axis=0), axis=-1) / DT
     assert np.mean(speed < 0.5) > 0.5
+    # it is lifted while it moves (a step, not a skate), so the sliding metric's contact frames stay still
+    height = after[:, ankle, 1] - after[:, ankle, 1].min()
+    assert height.max() > 7.9 and np.median(height) < 0.01
+    assert M.foot_sliding(after, M.foot_joints(names, parents), DT) < 0.5
 
 
 def test_pins_renew_after_max_drift_and_ease_keeps_a_constant():
