@@ -18,6 +18,9 @@ style:
   # Nearly equivalent for a model trained from scratch (a constant input channel acts as a bias, except at the
   # example's two end frames, where the convolution pads with zeros); it matters for imported weights.
   gaze_zero: normalised
+  # Not in the paper: mu gains a linear map of the example's mean input frame (zero at the start). Measured in a
+  # 600-iteration no_oration run: Oration 130.3 cm against 128.8 without (README, issue 17): not kept.
+  linear_skip: false
 generator:
   hidden_dim: 192
   layers: 1
