@@ -580,6 +580,7 @@ model:
     attn_dropout: 0.1
     kernel_size: 3
     gaze_zero: normalised
+    linear_skip: false
   generator:
     hidden_dim: 192
     layers: 1
@@ -628,6 +629,8 @@ train:
     divisor: 18.0
     std_match: 18.0
     std_match_reduce: blocks
+    energy_match: 0.0
+    energy_floor: 0.1
   kl:
     max_weight: 0.2
     center: 500
@@ -658,6 +661,13 @@ generate:
   samples: 1
   first_pose: example
   blend_in_seconds: 0.3
+  foot_lock:
+    enabled: false
+    contact_height: 5.0
+    contact_speed: 30.0
+    max_drift: 10.0
+    blend_s: 0.2
+    step_lift: 8.0
   gaze_target: ahead
   pca:
     component: null
