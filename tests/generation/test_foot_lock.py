@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline import metrics as M
+from pipeline.evaluation import metrics as M
+from pipeline.motion.skeleton import foot_joints
 from pipeline.data.zeggs_skeleton import zeggs_skeleton
 from pipeline.generation.foot_lock import ease, find_legs, foot_lock, pin_targets
 from pipeline.motion import rotations as rot
@@ -44,7 +45,7 @@ def test_sliding_feet_are_pinned_and_the_upper_body_is_untouched():
     _, before = fk(q, pos, parents)
     locked = foot_lock(q, pos, names, parents, DT, CFG)
     _, after = fk(locked, pos, parents)
-    feet = M.foot_joints(names, parents)
+    feet = foot_joints(names, parents)
     assert M.foot_sliding(before, feet, DT) > 3.0
     assert M.foot_sliding(after, feet, DT) < 0.2
     leg_words = ("Leg", "Foot", "Toe")
@@ -66,7 +67,7 @@ def test_a_foot_that_drifts_too_far_takes_a_step_instead_of_stretching_the_leg()
     # it is lifted while it moves (a step, not a skate), so the sliding metric's contact frames stay still
     height = after[:, ankle, 1] - after[:, ankle, 1].min()
     assert height.max() > 7.9 and np.median(height) < 0.01
-    assert M.foot_sliding(after, M.foot_joints(names, parents), DT) < 0.5
+    assert M.foot_sliding(after, foot_joints(names, parents), DT) < 0.5
 
 
 def test_pins_renew_after_max_drift_and_ease_keeps_a_constant():
