@@ -14,6 +14,10 @@ train:
   style_max: 96
   log_every: 1
   checkpoint_every: 2
+  # One thread per variant, both at once: on a shared 2-core CPU two threads per process contend (an
+  # iteration took 23 s wall for 8 s of CPU against 6 s on one thread, load average 13).
+  threads: 1
+  jobs: 2
   kl:
     center: 2
   eval:

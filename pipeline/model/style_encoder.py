@@ -26,6 +26,34 @@ def positional_encoding(length: int, dim: int, device: torch.device | None = Non
     return pe.to(dtype)
 
 
+def conv_time(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
+              keep: torch.Tensor | None = None) -> torch.Tensor:
+    """nn.Conv1d (odd kernel, "same" zero padding) over the time axis of (B, M, C), as one matrix product.
+
+    Every frame goes through all K taps at once, x (B M, C) @ (C, K O), and each output frame sums its
+    neighbours' taps. Same maths as conv1d on the transposed input, without the two layout copies (the
+    first conv's input is 1134 channels wide) and with the weight gradient as one product. `keep` (B, M, 1):
+    frames where it is 0 contribute nothing, as if zeroed before the convolution.
+    """
+    out_ch, in_ch, k = weight.shape
+    pad = k // 2
+    batch, frames, _ = x.shape
+    taps = x.reshape(batch * frames, in_ch) @ weight.permute(1, 2, 0).reshape(in_ch, k * out_ch).to(x.dtype)
+    taps = taps.reshape(batch, frames, k * out_ch)
+    if keep is not None:
+        taps = taps * keep
+    taps = taps.reshape(batch, frames, k, out_ch)
+    out = taps[:, :, pad] if bias is None else taps[:, :, pad] + bias.to(taps.dtype)
+    out = out.clone() if bias is None else out
+    for j in range(k):  # output frame t adds tap j of input frame t + j - pad (none beyond the ends)
+        s = j - pad
+        if 0 < s < frames:
+            out[:, : frames - s] += taps[:, s:, j]
+        elif 0 < -s < frames:
+            out[:, -s:] += taps[:, : frames + s, j]
+    return out
+
+
 def lengths_to_padding_mask(lengths: torch.Tensor, max_len: int) -> torch.Tensor:
     """(B, max_len) bool mask, True on padded frames (the key_padding_mask convention)."""
     return torch.arange(max_len, device=lengths.device)[None, :] >= lengths[:, None]
@@ -68,7 +96,7 @@ class StyleEncoder(nn.Module):
     @staticmethod
     def _conv(conv: nn.Conv1d, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
         """Conv1d over time on (B, M, C) with padded frames zeroed first (they then act as the zero padding)."""
-        return conv((x * keep).transpose(1, 2)).transpose(1, 2)
+        return conv_time(x, conv.weight, conv.bias, keep)
 
     def _self_attention(self, x: torch.Tensor, pad_mask: torch.Tensor | None) -> torch.Tensor:
         """Multi-head self-attention with nn.MultiheadAttention's parameters, through the fused SDPA kernel.

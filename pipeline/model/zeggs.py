@@ -88,7 +88,8 @@ class ZeroEGGS(nn.Module):
     """Speech + style example + first pose -> pose-state sequence, root trajectory, style posterior."""
 
     # forward() unrolls through the folded weights (pipeline.model.folded, same maths, about five times
-    # fewer per-frame FLOPs); False runs the plain frame loop `unroll`, the reference the tests compare with.
+    # fewer per-frame FLOPs for the tiny model) where that costs fewer FLOPs (`fold_pays`); False runs the
+    # plain frame loop `unroll` always, the reference the tests compare with.
     folded: bool = True
 
     def __init__(self, n_joints: int, audio_dim: int, speech: Mapping, style: Mapping, generator: Mapping,
@@ -142,14 +143,13 @@ class ZeroEGGS(nn.Module):
                      lengths: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Raw style example frames (B, M, 15J+9) -> mu, logvar; the gaze block is zeroed (not a style cue),
         after or before normalisation as `model.style.gaze_zero` says."""
-        y = self.layout.output_dim
-        if self.gaze_zero == "raw":
-            anim = torch.cat([anim[..., :y], torch.zeros_like(anim[..., self.layout.gaze])], dim=-1)
-            x = self.normalize_input(anim)
-        else:
-            x = self.normalize_input(anim)
-            x = torch.cat([x[..., :y], torch.zeros_like(x[..., self.layout.gaze])], dim=-1)
-        return self.style_encoder(x, lengths)
+        # One pass over the (wide) example: x = anim * scale + shift, normalising and zeroing the gaze block.
+        scale = 1.0 / _safe_std(self.anim_input_std)
+        shift = -self.anim_input_mean * scale  # "raw": the gaze block is (0 - mean) / std
+        scale = torch.cat([scale[: self.layout.output_dim], torch.zeros_like(scale[self.layout.gaze])])
+        if self.gaze_zero != "raw":
+            shift = torch.cat([shift[: self.layout.output_dim], torch.zeros_like(shift[self.layout.gaze])])
+        return self.style_encoder(torch.addcmul(shift.to(anim.dtype), anim, scale.to(anim.dtype)), lengths)
 
     def unroll(self, speech: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor,
                root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -193,6 +193,17 @@ class ZeroEGGS(nn.Module):
             else first_pose[:, None]
         return {"pose": poses, "root_pos": torch.stack(rpos_seq, 1), "root_rot": quat_from_yaw(torch.stack(yaw_seq, 1))}
 
+    def fold_pays(self, batch: int, frames: int) -> bool:
+        """Whether the folded unroll costs fewer FLOPs than the plain loop for this batch and window.
+
+        Folding costs one (4H x Y) @ (Y x H) product per batch (and its gradient) and saves, per frame and
+        sequence, the pose columns' (4H x Y) product less the folded (4H x H) one: it pays from
+        B (T - 1) (Y - H) > H Y. The tiny model's 16 x 64 windows are 4x past that; the paper model's
+        B 2 x 32-frame smoke run is 170x short of it (1.8 s of CPU per iteration folded, 1.1 s plain).
+        """
+        hidden, out = self.generator.decoder.hidden_dim, self.layout.output_dim
+        return batch * max(frames - 1, 0) * (out - hidden) > hidden * out
+
     def unroll_folded(self, speech: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor,
                       root_pos: torch.Tensor, root_rot: torch.Tensor,
                       gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -206,7 +217,7 @@ class ZeroEGGS(nn.Module):
         """Encode speech and style, draw e, unroll; adds `mu`, `logvar`, `embedding` to unroll's outputs."""
         mu, logvar = self.encode_style(style_anim, style_lengths)
         embedding = sample_embedding(mu, logvar, temperature, generator)
-        unroll = self.unroll_folded if self.folded else self.unroll
+        unroll = self.unroll_folded if self.folded and self.fold_pays(audio.shape[0], audio.shape[1]) else self.unroll
         out = unroll(self.encode_speech(audio), embedding, first_pose, root_pos, root_rot, gaze_target)
         out.update(mu=mu, logvar=logvar, embedding=embedding)
         return out

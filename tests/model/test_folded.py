@@ -90,3 +90,19 @@ def test_folded_unroll_under_bf16_autocast_stays_close_to_fp32():
     scale = ref["pose"].std()
     assert float((got["pose"] - ref["pose"]).abs().mean() / scale) < 0.02
     assert float((got["root_pos"] - ref["root_pos"]).abs().max()) < 0.05 * float(ref["root_pos"].abs().max())
+
+
+def test_forward_takes_the_plain_loop_where_folding_costs_more_flops():
+    model = _model(2, True, torch.float32).eval()  # H = 16, Y = 96: folding pays from B (T - 1) > 19.2
+    assert model.fold_pays(2, 30) and model.fold_pays(1, 21) and not model.fold_pays(1, 20)
+    assert not model.fold_pays(4, 1)
+    in_dim = features.input_dim(6)
+    g = torch.Generator().manual_seed(2)
+    args = (torch.randn(1, 12, 5, generator=g), torch.randn(1, 20, in_dim, generator=g),
+            torch.randn(1, in_dim - 3, generator=g), torch.zeros(1, 3), torch.tensor([[1.0, 0, 0, 0]]),
+            torch.randn(1, 3, generator=g) * 100)
+    with torch.no_grad():
+        short = model(*args, temperature=0.0)
+        model.folded = False
+        plain = model(*args, temperature=0.0)
+    assert torch.equal(short["pose"], plain["pose"])  # the very same computation
