@@ -26,6 +26,12 @@ train:
 # The replica's takes are 4-5 s long: windows that fit them.
 generate:
   label_window: 128
+  # The paper decoder's per-frame loop at batch 2 reads its ~50 MB of recurrent weights every frame: int8
+  # weights (a tested path, benchmarks/generate.py) cut the generate stages' CPU time 3.6x on a 2-core CPU.
+  precision: int8
 evaluate:
   figures:
     pca_window_s: 2.0
+  real_speech:                   # the 12 LJ Speech clips with one example style (not three), one seed
+    styles: [Neutral]
+    seeds: 1

@@ -1,12 +1,15 @@
 """Style encoder: any length, masked batching equal to encoding alone, attention equal to torch's MHA,
-the positional encoding formula, and temperature as a scale on sigma."""
+its convolutions equal to Conv1d, the positional encoding formula, and temperature as a scale on sigma."""
 from __future__ import annotations
 
 import math
 
 import torch
 
-from pipeline.model.style_encoder import StyleEncoder, positional_encoding, sample_embedding
+import pytest
+import torch.nn.functional as F
+
+from pipeline.model.style_encoder import StyleEncoder, conv_time, positional_encoding, sample_embedding
 
 
 def _encoder(seed: int = 0) -> StyleEncoder:
@@ -72,3 +75,23 @@ def test_temperature_scales_sigma():
     a = sample_embedding(mu, logvar, 1.0, torch.Generator().manual_seed(5))
     b = sample_embedding(mu, logvar, 1.0, torch.Generator().manual_seed(5))
     assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("kernel", [1, 3, 5])
+@pytest.mark.parametrize("frames", [1, 2, 17])
+def test_conv_time_is_conv1d_on_the_masked_input_with_its_gradients(kernel, frames):
+    g = torch.Generator().manual_seed(kernel * 100 + frames)
+    x = torch.randn(3, frames, 11, generator=g, dtype=torch.float64, requires_grad=True)
+    w = torch.randn(7, 11, kernel, generator=g, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(7, generator=g, dtype=torch.float64, requires_grad=True)
+    keep = (torch.rand(3, frames, 1, generator=g) > 0.3).double()
+    ref = F.conv1d((x * keep).transpose(1, 2), w, b, padding=kernel // 2).transpose(1, 2)
+    got = conv_time(x, w, b, keep)
+    weight = torch.randn(ref.shape, generator=g, dtype=torch.float64)
+    grads_ref = torch.autograd.grad((ref * weight).sum(), (x, w, b))
+    grads_got = torch.autograd.grad((got * weight).sum(), (x, w, b))
+    assert torch.allclose(got, ref, atol=1e-12)
+    for a, c in zip(grads_got, grads_ref):
+        assert torch.allclose(a, c, atol=1e-12)
+    assert torch.allclose(conv_time(x, w, None), F.conv1d(x.transpose(1, 2), w, padding=kernel // 2).transpose(1, 2),
+                          atol=1e-12)
