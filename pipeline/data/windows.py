@@ -120,11 +120,18 @@ class WindowSampler:
         """Linear interpolation of rows of `src` at fractional frame positions `pos` (any shape)."""
         lo = np.floor(pos).astype(np.int64)
         frac = (pos - lo).astype(np.float32)[..., None]
-        a = np.asarray(src[lo.ravel()]).reshape(pos.shape + (-1,))
+        a = np.asarray(src[lo.ravel()]).reshape(pos.shape + (-1,))  # fancy indexing: a fresh array
         if not frac.any():
-            return a.astype(np.float32)
+            return a.astype(np.float32, copy=False)
         b = np.asarray(src[np.minimum(lo + 1, len(src) - 1).ravel()]).reshape(pos.shape + (-1,))
-        return ((1 - frac) * a + frac * b).astype(np.float32)
+        if a.dtype != np.float32 or b.dtype != np.float32:
+            return ((1 - frac) * a + frac * b).astype(np.float32)
+        # (1 - frac) a + frac b in place: the same products and sum, without three temporaries of the
+        # (B, M, 1134) style example
+        a *= 1 - frac
+        b *= frac
+        a += b
+        return a
 
     def _anim(self, pos: np.ndarray, speed: float) -> np.ndarray:
         anim = self._gather(self.store.anim, pos)
