@@ -49,6 +49,17 @@ def encode_speech_range(model: ZeroEGGS, audio: torch.Tensor, start: int, stop: 
 PRECISIONS = ("fp32", "bf16", "int8")
 
 
+def _int8_reduce_range() -> bool:
+    """Whether int8 activations must keep to 7 bits: fbgemm without VNNI multiplies u8 x s8 pairs with AVX2's
+    vpmaddubsw, whose int16 pair sums saturate at full range (0.166 against 0.007 worst pose error on a test
+    decoder, AVX2 EPYC); with AVX-512 VNNI the products accumulate in int32 and 8 bits are safe."""
+    is_vnni = getattr(torch.cpu, "_is_vnni_supported", None)
+    return not (is_vnni is not None and is_vnni())
+
+
+_REDUCE_RANGE = _int8_reduce_range()
+
+
 class _Linear:
     """y = x W^T + b with W stored in fp32, bf16 or int8 (per-channel scales, fbgemm dynamic linear)."""
 
@@ -71,7 +82,7 @@ class _Linear:
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Apply to (N, K) fp32 input; fp32 output."""
         if self.precision == "int8":
-            return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, False)
+            return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, _REDUCE_RANGE)
         if self.precision == "fp32":
             return torch.addmm(self.bias, x, self.weight.T)
         return F.linear(x.to(torch.bfloat16), self.weight).float() + self.bias
