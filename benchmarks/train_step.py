@@ -184,7 +184,8 @@ def main() -> None:
         b = to_tensors(sampler.sample(args.batch, np.random.default_rng(0)), device)
         with torch.no_grad():
             fast = forward(model.eval(), b, 0.0)["pose"]
-            model.unroll_folded = lambda *a: reference_unroll(model, *a)  # forward() now runs the plain loop
+            # forward() now runs the plain loop, whichever unroll it would pick (`ZeroEGGS.fold_pays`)
+            model.unroll_folded = model.unroll = lambda *a: reference_unroll(model, *a)
             plain = forward(model, b, 0.0)["pose"]
         model.train()
         ref = time_iterations(model, opt, loss_fn, sampler, "fp32", args.batch, args.repeats, device)
