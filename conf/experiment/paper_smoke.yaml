@@ -14,6 +14,10 @@ train:
   style_max: 96
   log_every: 1
   checkpoint_every: 2
+  # One thread per variant, both at once: on a shared 2-core CPU two threads per process contend (an
+  # iteration took 23 s wall for 8 s of CPU against 6 s on one thread, load average 13).
+  threads: 1
+  jobs: 2
   kl:
     center: 2
   eval:
@@ -22,6 +26,12 @@ train:
 # The replica's takes are 4-5 s long: windows that fit them.
 generate:
   label_window: 128
+  # The paper decoder's per-frame loop at batch 2 reads its ~50 MB of recurrent weights every frame: int8
+  # weights (a tested path, benchmarks/generate.py) cut the generate stages' CPU time 3.6x on a 2-core CPU.
+  precision: int8
 evaluate:
   figures:
     pca_window_s: 2.0
+  real_speech:                   # the 12 LJ Speech clips with one example style (not three), one seed
+    styles: [Neutral]
+    seeds: 1
