@@ -1,5 +1,10 @@
 # The ZeroEGGS pipeline. `dvc repro` runs it on the synthetic corpus (the default in params.yaml);
 # `dvc exp run -S data=zeggs` composes conf/ with Hydra for the real dataset.
+#
+# Each stage runs `python -m pipeline.stages.<stage>` (pipeline/stages/<stage>.py). Its `deps` list every file
+# of the repository that the module can import (tests/stages/test_stage_deps.py builds the import closure and
+# fails when one is missing) and the data it reads; its `params` are exactly the keys the module reads: it
+# gets params.yaml cut down to them (pipeline.config.stage_config), so reading another one fails.
 stages:
   # `data.synthesize` and `data.extract` are lists: one stage per entry, none where the list is empty.
   # The synthetic corpus (data=synthetic) writes only paths.synthetic; data=zeggs synthesises nothing and
@@ -7,29 +12,49 @@ stages:
   synthesize:
     foreach: ${data.synthesize}
     do:
-      cmd: python -m pipeline.data.synthetic
+      cmd: python -m pipeline.stages.synthesize
       deps:
-        - pipeline/data/synthetic.py
-        - pipeline/data/speech_synth.py
+        - pipeline/__init__.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/data/__init__.py
         - pipeline/data/espeak.py
         - pipeline/data/room.py
-        - pipeline/assets/words
+        - pipeline/data/speech_synth.py
+        - pipeline/data/synthetic.py
         - pipeline/data/zeggs_skeleton.py
+        - pipeline/errors.py
+        - pipeline/io.py
+        - pipeline/motion/__init__.py
         - pipeline/motion/bvh.py
+        - pipeline/motion/rotations.py
+        - pipeline/motion/skeleton.py
+        - pipeline/stages/__init__.py
+        - pipeline/stages/synthesize.py
+        - pipeline/assets/words
       params:
         - seed
         - synth
         - paths.synthetic
         - data.styles
+        - data.fps
       outs:
         - ${paths.synthetic}
 
   extract:
     foreach: ${data.extract}
     do:
-      cmd: python -m pipeline.data.split_zip
+      cmd: python -m pipeline.stages.extract
       deps:
+        - pipeline/__init__.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/data/__init__.py
         - pipeline/data/split_zip.py
+        - pipeline/errors.py
+        - pipeline/io.py
+        - pipeline/stages/__init__.py
+        - pipeline/stages/extract.py
         - ${data.archive_dir}
       params:
         - data.archive
@@ -38,70 +63,118 @@ stages:
         - ${data.extract_dir}
 
   ingest:
-    cmd: python -m pipeline.data.ingest
+    cmd: python -m pipeline.stages.ingest
     deps:
-      - pipeline/data/ingest.py
-      - pipeline/motion/bvh.py
+      - pipeline/__init__.py
       - pipeline/audio.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/data/__init__.py
+      - pipeline/data/ingest.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/motion/__init__.py
+      - pipeline/motion/bvh.py
+      - pipeline/motion/mirror.py
+      - pipeline/motion/rotations.py
+      - pipeline/motion/skeleton.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/ingest.py
       - ${data.raw_dir}
       - ${data.info_csv}
     params:
       - data
       - paths.processed
     outs:
-      - data/processed/manifest.csv
-      - data/processed/offset_spread.csv
+      - ${paths.processed}/manifest.csv
+      - ${paths.processed}/offset_spread.csv
 
   features:
-    cmd: python -m pipeline.data.featurize
+    cmd: python -m pipeline.stages.features
     deps:
-      - pipeline/data/featurize.py
-      - pipeline/motion
+      - pipeline/__init__.py
       - pipeline/audio.py
-      - data/processed/manifest.csv
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/data/__init__.py
+      - pipeline/data/featurize.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/motion/__init__.py
+      - pipeline/motion/bvh.py
+      - pipeline/motion/features.py
+      - pipeline/motion/kinematics.py
+      - pipeline/motion/mirror.py
+      - pipeline/motion/rotations.py
+      - pipeline/motion/skeleton.py
+      - pipeline/motion/torch_rotations.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/features.py
+      - ${paths.processed}/manifest.csv
     params:
       - audio
       - features
       - data.fps
+      - paths.processed
     outs:
-      - data/processed/features
+      - ${paths.processed}/features
 
   train:
     # Both variants in one stage, trained side by side (train.jobs processes at once; DVC runs stages one
-    # at a time). Each variant's outputs are the same as `python -m pipeline.train variant=<name>` alone.
-    cmd: python -m pipeline.train variant=all,no_oration
+    # at a time). Each variant's outputs are the same as `python -m pipeline.stages.train variant=<name>` alone.
+    # The loss table and metrics.json are rewritten at every logged row, so `dvc plots show` follows a run.
+    cmd: python -m pipeline.stages.train variant=all,no_oration
     deps:
-      - pipeline/train.py
-      - pipeline/model
-      - pipeline/data/windows.py
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/data/__init__.py
       - pipeline/data/splits.py
-      - pipeline/motion
-      - data/processed/features
+      - pipeline/data/windows.py
+      - pipeline/errors.py
+      - pipeline/io.py
+      - pipeline/model/__init__.py
+      - pipeline/model/folded.py
+      - pipeline/model/generator.py
+      - pipeline/model/losses.py
+      - pipeline/model/speech_encoder.py
+      - pipeline/model/style_encoder.py
+      - pipeline/model/training.py
+      - pipeline/model/zeggs.py
+      - pipeline/motion/__init__.py
+      - pipeline/motion/features.py
+      - pipeline/motion/kinematics.py
+      - pipeline/motion/rotations.py
+      - pipeline/motion/torch_rotations.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/train.py
+      - ${paths.processed}/features
     params:
       - seed
       - model
       - train
-      - data.unseen_style
+      - audio
+      - features
     outs:
-      - models/all/checkpoint.pt:
+      - ${paths.models}/all/checkpoint.pt:
           persist: true     # so that `train.resume=true` can continue an interrupted run
-      - models/all/stats.npz
-      - models/all/takes.csv
-      - models/no_oration/checkpoint.pt:
+      - ${paths.models}/all/stats.npz
+      - ${paths.models}/all/takes.csv
+      - ${paths.models}/no_oration/checkpoint.pt:
           persist: true
-      - models/no_oration/stats.npz
-      - models/no_oration/takes.csv
+      - ${paths.models}/no_oration/stats.npz
+      - ${paths.models}/no_oration/takes.csv
     metrics:
-      - models/all/metrics.json:
+      - ${paths.models}/all/metrics.json:
           cache: false
-      - models/no_oration/metrics.json:
+      - ${paths.models}/no_oration/metrics.json:
           cache: false
     plots:
-      - models/all/plots/loss.csv:
+      - ${paths.models}/all/plots/loss.csv:
           cache: false
           x: iter
           y: loss
-      - models/no_oration/plots/loss.csv:
+      - ${paths.models}/no_oration/plots/loss.csv:
           cache: false
           x: iter
           y: loss
@@ -109,122 +182,217 @@ stages:
   labels:
     foreach: [all, no_oration]
     do:
-      cmd: python -m pipeline.generation.labels model=${item}
+      cmd: python -m pipeline.stages.labels variant=${item}
       deps:
+        - pipeline/__init__.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/errors.py
+        - pipeline/generation/__init__.py
+        - pipeline/generation/checkpoint.py
         - pipeline/generation/labels.py
         - pipeline/generation/style.py
-        - models/${item}/checkpoint.pt
-        - data/processed/features
+        - pipeline/io.py
+        - pipeline/model/__init__.py
+        - pipeline/model/folded.py
+        - pipeline/model/generator.py
+        - pipeline/model/speech_encoder.py
+        - pipeline/model/style_encoder.py
+        - pipeline/model/zeggs.py
+        - pipeline/motion/__init__.py
+        - pipeline/motion/bvh.py
+        - pipeline/motion/features.py
+        - pipeline/motion/kinematics.py
+        - pipeline/motion/rotations.py
+        - pipeline/motion/skeleton.py
+        - pipeline/motion/torch_rotations.py
+        - pipeline/stages/__init__.py
+        - pipeline/stages/labels.py
+        - ${paths.models}/${item}/checkpoint.pt
+        - ${paths.processed}/features
       params:
         - generate.label_window
+        - paths.models
+        - paths.processed
       outs:
-        - models/${item}/style_labels.npz
+        - ${paths.models}/${item}/style_labels.npz
 
   generate:
     foreach:
       heldout: {model: all}
       unseen: {model: no_oration}
     do:
-      cmd: python -m pipeline.generation.stage set=${key}
+      cmd: python -m pipeline.stages.generate set=${key}
       deps:
-        - pipeline/generate.py
-        - pipeline/generation
-        - pipeline/model
-        - pipeline/motion
+        - pipeline/__init__.py
         - pipeline/audio.py
-        - data/processed/manifest.csv
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/errors.py
+        - pipeline/generation/__init__.py
+        - pipeline/generation/blend_in.py
+        - pipeline/generation/checkpoint.py
+        - pipeline/generation/decoder.py
+        - pipeline/generation/generator.py
+        - pipeline/generation/sets.py
+        - pipeline/generation/style.py
+        - pipeline/io.py
+        - pipeline/model/__init__.py
+        - pipeline/model/folded.py
+        - pipeline/model/generator.py
+        - pipeline/model/speech_encoder.py
+        - pipeline/model/style_encoder.py
+        - pipeline/model/zeggs.py
+        - pipeline/motion/__init__.py
+        - pipeline/motion/bvh.py
+        - pipeline/motion/features.py
+        - pipeline/motion/kinematics.py
+        - pipeline/motion/rotations.py
+        - pipeline/motion/skeleton.py
+        - pipeline/motion/torch_rotations.py
+        - pipeline/stages/__init__.py
+        - pipeline/stages/generate.py
+        - ${paths.processed}/manifest.csv
         - ${data.raw_dir}
-        - models/${item.model}/checkpoint.pt
+        - ${paths.models}/${item.model}/checkpoint.pt
       params:
         - seed
-        - audio
-        - features
         - generate
-        - data.unseen_style
-        - paths
+        - paths.processed
+        - paths.models
+        - paths.outputs
       outs:
-        - outputs/${key}
+        - ${paths.outputs}/${key}
 
   evaluate:
-    cmd: python -m pipeline.evaluate
+    cmd: python -m pipeline.stages.evaluate
     deps:
-      - pipeline/evaluate.py
-      - pipeline/evaluation
-      - pipeline/metrics.py
-      - pipeline/render.py
-      - pipeline/generate.py
-      - pipeline/generation
-      - pipeline/model
-      - pipeline/motion
+      - pipeline/__init__.py
       - pipeline/audio.py
-      - data/processed/manifest.csv
-      - data/processed/features
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/evaluation/__init__.py
+      - pipeline/evaluation/context.py
+      - pipeline/evaluation/data.py
+      - pipeline/evaluation/figures.py
+      - pipeline/evaluation/model_figures.py
+      - pipeline/evaluation/real_speech.py
+      - pipeline/evaluation/scores.py
+      - pipeline/evaluation/style_following.py
+      - pipeline/evaluation/suite.py
+      - pipeline/generation/__init__.py
+      - pipeline/generation/blend_in.py
+      - pipeline/generation/checkpoint.py
+      - pipeline/generation/decoder.py
+      - pipeline/generation/generator.py
+      - pipeline/generation/sets.py
+      - pipeline/generation/style.py
+      - pipeline/io.py
+      - pipeline/metrics.py
+      - pipeline/model/__init__.py
+      - pipeline/model/folded.py
+      - pipeline/model/generator.py
+      - pipeline/model/speech_encoder.py
+      - pipeline/model/style_encoder.py
+      - pipeline/model/zeggs.py
+      - pipeline/motion/__init__.py
+      - pipeline/motion/bvh.py
+      - pipeline/motion/features.py
+      - pipeline/motion/kinematics.py
+      - pipeline/motion/rotations.py
+      - pipeline/motion/skeleton.py
+      - pipeline/motion/torch_rotations.py
+      - pipeline/render.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/evaluate.py
+      - ${paths.processed}/manifest.csv
+      - ${paths.processed}/features
       - ${data.raw_dir}
-      - models/all/checkpoint.pt
-      - models/all/plots/loss.csv
-      - models/no_oration/checkpoint.pt
-      - models/no_oration/plots/loss.csv
-      - outputs/heldout
-      - outputs/unseen
+      - ${paths.models}/all/checkpoint.pt
+      - ${paths.models}/all/plots/loss.csv
+      - ${paths.models}/no_oration/checkpoint.pt
+      - ${paths.models}/no_oration/plots/loss.csv
+      - ${paths.outputs}/heldout
+      - ${paths.outputs}/unseen
       - pipeline/assets/ljspeech
-    params: [evaluate, generate, features, audio, data.fps, data.unseen_style, data.raw_dir, paths]
+    params:
+      - evaluate
+      - generate
+      - features
+      - audio
+      - data.fps
+      - data.unseen_style
+      - data.raw_dir
+      - paths
     metrics:
-      - reports/metrics.json:
+      - ${paths.reports}/metrics.json:
           cache: false
     plots:
-      - reports/figures:
-          cache: false
+      - ${paths.reports}/figures   # cached: the PNGs travel through the DVC remote, not git
     outs:
-      - reports/plots:
+      - ${paths.reports}/plots:
           cache: false
-      - reports/previews
+      - ${paths.reports}/previews
 
   simulate_ratings:
-    cmd: python -m analysis.simulate --params params.yaml --out data/ratings/simulated.csv
+    cmd: python -m pipeline.stages.simulate_ratings
     deps:
-      - analysis/simulate.py
-      - analysis/options.py
+      - analysis/__init__.py
       - analysis/errors.py
+      - analysis/simulate.py
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
       - pipeline/errors.py
       - pipeline/io.py
-      - pipeline/cli.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/simulate_ratings.py
     params:
       - stats.simulate
+      - paths.ratings
     outs:
-      - data/ratings/simulated.csv
+      - ${paths.ratings}/simulated.csv
 
   stats:
-    cmd: python -m analysis data/ratings/simulated.csv --out reports/stats --params params.yaml
+    cmd: python -m pipeline.stages.stats
     deps:
-      - data/ratings/simulated.csv
-      - analysis/__main__.py
-      - analysis/ratings.py
+      - analysis/__init__.py
       - analysis/anova.py
       - analysis/art.py
-      - analysis/posthoc.py
-      - analysis/tukey.py
-      - analysis/normality.py
-      - analysis/report.py
-      - analysis/plots.py
-      - analysis/options.py
       - analysis/errors.py
+      - analysis/normality.py
+      - analysis/options.py
+      - analysis/plots.py
+      - analysis/posthoc.py
+      - analysis/ratings.py
+      - analysis/report.py
+      - analysis/tukey.py
+      - analysis/write.py
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
       - pipeline/errors.py
       - pipeline/io.py
-      - pipeline/cli.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/stats.py
+      - ${paths.ratings}/simulated.csv
     params:
       - stats.analysis
+      - paths.ratings
+      - paths.reports
     outs:
-      - reports/stats/descriptives.csv
-      - reports/stats/normality.csv
-      - reports/stats/anova.csv
-      - reports/stats/posthoc.csv
-      - reports/stats/selection.csv
-      - reports/stats/excluded.csv
-      - reports/stats/table.csv
-      - reports/stats/table.md
+      - ${paths.reports}/stats/descriptives.csv
+      - ${paths.reports}/stats/normality.csv
+      - ${paths.reports}/stats/anova.csv
+      - ${paths.reports}/stats/posthoc.csv
+      - ${paths.reports}/stats/selection.csv
+      - ${paths.reports}/stats/excluded.csv
+      - ${paths.reports}/stats/table.csv
+      - ${paths.reports}/stats/table.md
     plots:
-      - reports/stats/boxplot.png
-      - reports/stats/interaction.png
+      - ${paths.reports}/stats/boxplot.png
+      - ${paths.reports}/stats/interaction.png
 
 plots:
   - reports/plots/heldout_style_following_hand_height.csv: {template: scatter, x: example, y: generated}

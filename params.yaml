@@ -1,4 +1,4 @@
-# Generated from conf/ by `python -m pipeline.config`; do not edit by hand.
+# Generated from conf/ by `python -m pipeline.commands.params`; do not edit by hand.
 data:
   source: synthetic
   synthesize:
@@ -647,7 +647,7 @@ train:
   jobs: 2
 generate:
   checkpoint: models/all/checkpoint.pt
-  audio: null
+  speech: null
   style: null
   frames: null
   weights: null
@@ -719,11 +719,9 @@ evaluate:
   figures:
     dpi: 110
     pca_window_s: 6.4
-    pca_components: 2
     pc_shift_std: 1.0
     pc_demo_style: Neutral
     pc_demo_seconds: 10.0
-    seed: 0
   previews:
     heldout: 2
     unseen: 1
@@ -912,3 +910,4 @@ paths:
   models: models
   outputs: outputs
   reports: reports
+  ratings: data/ratings

@@ -1,8 +1,7 @@
-"""Analysis options: the defaults here are conf/stats/paper.yaml's `analysis` group (a test keeps them equal)."""
+"""Analysis options: conf/stats/paper.yaml's `analysis` (its one source: no defaults here)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
-from pathlib import Path
+from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 from analysis.errors import UserError
@@ -16,16 +15,15 @@ INCOMPLETE = ("exclude", "error")
 class Options:
     """How the ratings are analysed (see conf/stats/paper.yaml for the meaning of each field)."""
 
-    normality_alpha: float = 0.05
-    sphericity_alpha: float = 0.05
-    sphericity_correction: str = "when_violated"
-    p_adjust: str = "tukey"
-    incomplete: str = "exclude"
-    rank_digits: int = 8
-    system_order: tuple[str, ...] = ("GT", "MM", "ZEGGS", "MG")
-    style_order: tuple[str, ...] = ("Happy", "Sad", "Relaxed", "Old", "Angry", "Speech")
-    studies_short: Mapping[str, str] = field(default_factory=lambda: {
-        "naturalness": "Nat.", "appropriateness": "Appr.", "style": "Style"})
+    normality_alpha: float
+    sphericity_alpha: float
+    sphericity_correction: str
+    p_adjust: str
+    incomplete: str
+    rank_digits: int
+    system_order: tuple[str, ...]
+    style_order: tuple[str, ...]
+    studies_short: Mapping[str, str]
 
     def __post_init__(self) -> None:
         for name, allowed in (("sphericity_correction", CORRECTIONS), ("p_adjust", ADJUSTS),
@@ -38,7 +36,8 @@ class Options:
 
 
 def options_from_mapping(cfg: Mapping[str, Any] | None, **overrides: Any) -> Options:
-    """Build Options from a mapping such as params.yaml's `stats.analysis`, then apply non-None overrides."""
+    """Build Options from a mapping such as params.yaml's `stats.analysis` (every field), then apply non-None
+    overrides."""
     known = {f.name for f in fields(Options)}
     values: dict[str, Any] = {}
     for key, value in dict(cfg or {}).items():
@@ -46,28 +45,12 @@ def options_from_mapping(cfg: Mapping[str, Any] | None, **overrides: Any) -> Opt
             raise UserError(f"unknown analysis option {key!r}")
         values[key] = value
     values.update({k: v for k, v in overrides.items() if v is not None})
+    missing = sorted(known - set(values))
+    if missing:
+        raise UserError(f"analysis options lack {', '.join(missing)} (conf/stats/paper.yaml has them all)")
     for key in ("system_order", "style_order"):
         if key in values:
             values[key] = tuple(str(v) for v in values[key])
     if "studies_short" in values:
         values["studies_short"] = {str(k): str(v) for k, v in dict(values["studies_short"]).items()}
     return Options(**values)
-
-
-def load_params_section(path: str | Path, key: str) -> dict[str, Any]:
-    """Read a dotted section (e.g. `stats.analysis`) of a params.yaml as plain Python containers."""
-    import yaml
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise UserError(f"cannot read parameters: {err}".splitlines()[0], path) from None
-    node: Any = data
-    for part in key.split("."):
-        if not isinstance(node, dict) or part not in node:
-            raise UserError(f"no `{key}` section", path)
-        node = node[part]
-    if not isinstance(node, dict):
-        raise UserError(f"`{key}` is not a mapping", path)
-    return node

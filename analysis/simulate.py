@@ -12,20 +12,19 @@ deviations e of each system standardised to mean 0, SD 1 over the run's ratings:
 (a few hundred ratings per system) whose moments would otherwise miss the targets by a couple of points by
 chance, while the paper reports exactly such sample moments. (mu_s, sigma_s) are solved so that the clipped,
 rounded normal (a mixture over styles in the style study) has the target mean and SD of Table 2.
-CLI: `python -m analysis.simulate --params params.yaml --out data/ratings/simulated.csv`.
+The `simulate_ratings` stage (`pipeline/stages/simulate_ratings.py`) writes it.
 """
 from __future__ import annotations
 
-import argparse
 import logging
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 from scipy import optimize, special
 
-from analysis.errors import UserError, atomic_path, entry_point
-from analysis.options import load_params_section
+from analysis.errors import UserError
+
 
 log = logging.getLogger(__name__)
 VARIANCE_KEYS = ("participant", "page", "participant_system", "residual")
@@ -125,27 +124,3 @@ def target_gaps(ratings: pd.DataFrame, cfg: Mapping[str, Any]) -> pd.DataFrame:
     g["target_mean"] = [float(cfg["targets"][r.study][r.dataset][r.system][0]) for r in g.itertuples()]
     g["target_sd"] = [float(cfg["targets"][r.study][r.dataset][r.system][1]) for r in g.itertuples()]
     return g
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """Write the simulated ratings CSV from params.yaml's `stats.simulate`."""
-    ap = argparse.ArgumentParser(prog="python -m analysis.simulate", description="simulated MUSHRA ratings")
-    ap.add_argument("--params", default="params.yaml", help="params file with a stats.simulate section")
-    ap.add_argument("--out", required=True, help="ratings CSV to write")
-    args = ap.parse_args(argv)
-    cfg = load_params_section(args.params, "stats.simulate")
-    try:
-        ratings = simulate(cfg)
-    except KeyError as err:
-        raise UserError(f"stats.simulate lacks {err}", args.params) from None
-    gaps = target_gaps(ratings, cfg)
-    worst = float(np.max(np.abs(np.r_[gaps["mean"] - gaps["target_mean"], gaps["std"] - gaps["target_sd"]])))
-    log.info("%d ratings from %d participants; largest gap to the targets %.2f points", len(ratings),
-             ratings.groupby(["study", "dataset"])["participant"].nunique().sum(), worst)
-    with atomic_path(args.out) as tmp:
-        ratings.to_csv(tmp, index=False, lineterminator="\n")
-
-
-if __name__ == "__main__":
-    main()

@@ -25,8 +25,9 @@ from omegaconf import OmegaConf
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from pipeline.config import compose  # noqa: E402
 from pipeline.data.zeggs_skeleton import zeggs_skeleton  # noqa: E402
-from pipeline.generate import Generator, default_config  # noqa: E402
+from pipeline.generation.generator import Generator, generate_options  # noqa: E402
 from pipeline.generation.streaming import StreamingGenerator, stream_styles  # noqa: E402
 from pipeline.model.zeggs import build_model  # noqa: E402
 from pipeline.motion.features import extract  # noqa: E402
@@ -61,7 +62,11 @@ def checkpoint(model_name: str, folder: Path) -> Path:
     torch.save({"model": model.state_dict(), "model_cfg": {**cfg, "n_joints": sk.num_joints, "audio_dim": 81,
                                                            "dt": 1.0 / 60.0},
                 "skeleton": {"names": list(sk.names), "parents": sk.parents.tolist(),
-                             "offsets": sk.offsets.tolist()}}, path)
+                             "offsets": sk.offsets.tolist()},
+                # the feature settings training stores with a model: those of conf/
+                "audio": OmegaConf.to_container(compose().audio),
+                "features": OmegaConf.to_container(compose().features)},
+               path)
     return path
 
 
@@ -99,8 +104,8 @@ def main() -> None:
     print(f"chunk_ms={args.chunk_ms:g}")
     print(f"loadavg_1min_start={os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = default_config([f"checkpoint={checkpoint(args.model, Path(tmp))}", f"precision={args.precision}"])
-        gen = Generator(cfg=cfg)
+        gen = Generator(None, generate_options([f"checkpoint={checkpoint(args.model, Path(tmp))}",
+                                                f"precision={args.precision}"]))
         for threads, suffix in ((1, "_1thread"), (2, "")):
             torch.set_num_threads(threads)
             run_once(gen, x[: sr * 2], sr, chunk)  # warm-up (allocator, oneDNN kernels)

@@ -33,7 +33,7 @@ from pipeline.data.windows import FeatureStore, WindowSampler, select_clips
 from pipeline.data.zeggs_skeleton import zeggs_skeleton
 from pipeline.model.zeggs import _safe_std, build_model, gaze_in_root_space, integrate_root
 from pipeline.motion.features import input_dim
-from pipeline.train import LossFn, autocast, forward, to_tensors
+from pipeline.model.training import LossFn, autocast, forward, to_tensors
 
 
 def random_store(frames_per_clip: int = 3000, clips: int = 4, seed: int = 0) -> FeatureStore:

@@ -21,3 +21,4 @@ paths:
   models: models
   outputs: outputs
   reports: reports
+  ratings: data/ratings          # the simulated study's ratings (`simulate_ratings`)

@@ -7,6 +7,7 @@ import sys
 from typing import Callable, TypeVar
 
 from pipeline.errors import UserError
+from pipeline.io import write_error
 
 F = TypeVar("F", bound=Callable[..., object])
 
@@ -29,8 +30,6 @@ def entry_point(func: F) -> F:
             raise SystemExit(2) from None
         except (OSError, RuntimeError) as err:
             # a full disk or an unwritable folder met outside pipeline.io's atomic helpers: still one line
-            from pipeline.io import write_error
-
             user = write_error(err, getattr(err, "filename", None))
             if user is None:
                 raise

@@ -30,7 +30,7 @@ from omegaconf import OmegaConf
 from torch import nn
 
 from pipeline.cli import entry_point
-from pipeline.config import compose
+from pipeline.config import apply_overrides
 from pipeline.errors import UserError
 from pipeline.generation.checkpoint import Loaded, load_checkpoint
 from pipeline.generation.decoder import speech_context
@@ -208,14 +208,8 @@ def export(loaded: Loaded, out: str | Path, audio_cfg: Any, features_cfg: Any, o
 
 
 def export_config(argv: Sequence[str]):
-    """conf/stream/default.yaml's `export` node with key=value overrides."""
-    cfg = OmegaConf.load(EXPORT_CONF).export
-    for item in argv:
-        if "=" not in item:
-            raise UserError(f"arguments must look like key=value, got {item!r}")
-        if item.split("=", 1)[0] not in cfg:
-            raise UserError(f"unknown option {item.split('=', 1)[0]!r} (see conf/stream/default.yaml, export)")
-    return OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(argv)))
+    """conf/stream/default.yaml's `export` node with the overrides of `argv` (Hydra's grammar)."""
+    return apply_overrides(OmegaConf.load(EXPORT_CONF).export, argv)
 
 
 @entry_point
@@ -230,8 +224,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     except ImportError as err:
         raise UserError(f"ONNX export needs the onnx extra (pip install -e '.[onnx]'): {err}") from None
     loaded = load_checkpoint(cfg.checkpoint)
-    root = compose()
-    out = export(loaded, cfg.out, root.audio, root.features, int(cfg.opset))
+    out = export(loaded, cfg.out, loaded.audio, loaded.features, int(cfg.opset))
     log.info("wrote %s", out)
 
 

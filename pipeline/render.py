@@ -4,12 +4,10 @@ Each clip is one labelled panel with a front and a side view; several clips play
 truth | generated | mismatched). Frames come from one reused matplotlib (Agg) figure whose artists are
 updated in place, piped as raw RGBA to the ffmpeg binary that imageio-ffmpeg ships.
 
-CLI: python -m pipeline.render IN.bvh OUT.mp4 [--wav W] [--gif G] [--side-by-side A.bvh B.bvh ...]
-     [--labels L ...] [--fps N] [--seconds S] [--height PX]
+The command is `python -m pipeline.commands.render clips=[A.bvh,B.bvh] out=OUT.mp4 ...` (conf/render/).
 """
 from __future__ import annotations
 
-import argparse
 import logging
 import subprocess
 from dataclasses import dataclass
@@ -18,8 +16,10 @@ from typing import Sequence
 
 import numpy as np
 
-from pipeline.cli import entry_point
 from pipeline.errors import UserError
+from pipeline.motion import rotations as rot
+from pipeline.motion.bvh import bvh_to_local, read_bvh
+from pipeline.motion.kinematics import fk
 from pipeline.io import atomic_path
 from pipeline.metrics import body_part_of, side_of
 
@@ -51,10 +51,6 @@ class Clip:
 
 def load_clip(path: str | Path, label: str | None = None) -> Clip:
     """Read a BVH and run forward kinematics to global joint and end-site positions."""
-    from pipeline.motion import rotations as rot
-    from pipeline.motion.bvh import bvh_to_local, read_bvh
-    from pipeline.motion.kinematics import fk
-
     path = Path(path)
     if not path.is_file():
         raise UserError("no such BVH file", path)
@@ -287,37 +283,3 @@ def render(bvhs: Sequence[str | Path], out: str | Path, wav: str | Path | None =
                     gcmd += ["-t", f"{gif_seconds}"]
                 _run(gcmd + ["-vf", filt, "-loop", "0", str(tmp_gif)], f"writing {gif}")
     return out
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m pipeline.render", description=__doc__.splitlines()[0])
-    p.add_argument("bvh", help="input BVH (the first panel; its sibling .wav is used unless --wav/--mute)")
-    p.add_argument("out", help="output .mp4")
-    p.add_argument("--wav", help="audio to mux in")
-    p.add_argument("--mute", action="store_true", help="no audio even if a sibling .wav exists")
-    p.add_argument("--gif", help="also write a GIF thumbnail here")
-    p.add_argument("--side-by-side", nargs="+", default=[], metavar="BVH", help="more clips, one panel each")
-    p.add_argument("--labels", nargs="+", help="panel labels (default: file names)")
-    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
-    p.add_argument("--seconds", type=float, help="render at most this many seconds")
-    p.add_argument("--height", type=int, default=360, help="video height in pixels (default 360)")
-    p.add_argument("--gif-fps", type=float, default=10.0)
-    p.add_argument("--gif-width", type=int, default=480)
-    p.add_argument("--gif-seconds", type=float, default=6.0)
-    return p
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """Command-line entry point."""
-    a = _parser().parse_args(argv)
-    if a.mute and a.wav:
-        raise UserError("--mute and --wav contradict each other")
-    render([a.bvh, *a.side_by_side], a.out, wav=a.wav, gif=a.gif, labels=a.labels, fps=a.fps, seconds=a.seconds,
-           height=a.height, gif_fps=a.gif_fps, gif_width=a.gif_width, gif_seconds=a.gif_seconds,
-           auto_wav=not a.mute)
-    log.info("wrote %s%s", a.out, f" and {a.gif}" if a.gif else "")
-
-
-if __name__ == "__main__":
-    main()

@@ -1,6 +1,6 @@
 """Stream an audio file through the streaming generator as if it were live (docs/streaming.md).
 
-    python -m pipeline.stream audio=talk.wav style=happy.bvh out=talk_happy.bvh [chunk_ms=20 realtime=true
+    python -m pipeline.stream speech=talk.wav style=happy.bvh out=talk_happy.bvh [chunk_ms=20 realtime=true
         send=udp://127.0.0.1:9000 loudness=file|prefix|off calibrate_seconds=3 ...every generate option]
 
 Writes the BVH (with the WAV and the style embedding beside it, as `pipeline.generate` does), prints the
@@ -17,13 +17,13 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 
 from pipeline import audio as audio_mod
 from pipeline.cli import entry_point
-from pipeline.config import CONF_DIR
+from pipeline.config import CONF_DIR, compose, plain, split_overrides, take_args
 from pipeline.errors import UserError
-from pipeline.generate import Generator, Result, _as_list, _plain, apply_overrides, default_config, set_threads
+from pipeline.generation.generator import Generator, Result, _as_list, generate_options, set_threads
 from pipeline.generation import pose_packets as pk
 from pipeline.generation.streaming import Frames, StreamingGenerator, StyleSchedule, file_gain, stream_styles
 
@@ -34,15 +34,14 @@ LOUDNESS = ("file", "prefix", "off")
 
 
 def stream_config(argv: Sequence[str]) -> DictConfig:
-    """The generate config plus the `stream` node (conf/stream/default.yaml); its keys may be given bare."""
-    cfg = default_config([])
-    with open_dict(cfg):  # Hydra's composition is a struct config
-        cfg.stream = OmegaConf.load(STREAM_CONF)
-    items = []
-    for item in argv:
-        key = item.split("=", 1)[0]
-        items.append(f"stream.{item}" if "=" in item and key.split(".")[0] in cfg.stream else item)
-    return apply_overrides(cfg, items)
+    """`generate` (the generation options, conf/generate/) and `stream` (conf/stream/default.yaml): the keys of
+    either are given bare, in Hydra's grammar; `generate=NAME` picks the generation options' file."""
+    stream_keys = list(OmegaConf.load(STREAM_CONF))
+    mine, rest = split_overrides(argv, stream_keys)
+    own, rest = take_args(rest, ["generate"])
+    g = generate_options(rest, str(own.get("generate", "default")))
+    s = compose(mine, config_name="default", config_dir=CONF_DIR / "stream")
+    return OmegaConf.create({"generate": OmegaConf.to_container(g), "stream": OmegaConf.to_container(s)})
 
 
 def percentile_ms(values: Sequence[float], q: float) -> float:
@@ -85,14 +84,14 @@ def warm_up(gen: Generator, sample_rate: int, chunk: int) -> None:
 
 
 def run(cfg: DictConfig) -> dict[str, float]:
-    """Stream `cfg.generate.audio` chunk by chunk; write the BVH; return the figures printed by `main`."""
+    """Stream `cfg.generate.speech` chunk by chunk; write the BVH; return the figures printed by `main`."""
     g, s = cfg.generate, cfg.stream
-    for key, hint in (("audio", "audio=speech.wav"), ("out", "out=result.bvh"),
+    for key, hint in (("speech", "speech=talk.wav"), ("out", "out=result.bvh"),
                       ("style", "style=clip.bvh, an embedding .npy or a label")):
         if g[key] is None:
             raise UserError(f"no {key} given ({hint})")
     if g.batch is not None or int(g.samples) != 1:
-        raise UserError("the stream command makes one take: batch and samples > 1 are for pipeline.generate")
+        raise UserError("the stream command makes one take: batch and samples > 1 are for pipeline.commands.generate")
     if str(s.loudness) not in LOUDNESS:
         raise UserError(f"loudness must be one of {', '.join(LOUDNESS)}, got {s.loudness!r}")
     chunk_ms = float(s.chunk_ms)
@@ -101,9 +100,9 @@ def run(cfg: DictConfig) -> dict[str, float]:
     if Path(str(g.out)).suffix.lower() != ".bvh":
         raise UserError("output must be a .bvh path", g.out)
     sender = pk.Sender(str(s.send)) if s.send is not None else None  # refuses non-loopback before any work
-    gen = Generator(cfg=cfg)
+    gen = Generator(None, g)
     items = _as_list(g.style)
-    ranges = _plain(g.frames)  # one range for every clip, or one per style (as pipeline.generate reads it)
+    ranges = plain(g.frames)  # one range for every clip, or one per style (as pipeline.generate reads it)
     if isinstance(ranges, (list, tuple)) and ranges and isinstance(ranges[0], (list, tuple, str, type(None))):
         if len(ranges) != len(items):
             raise UserError(f"{len(ranges)} frame ranges for {len(items)} styles")
@@ -113,10 +112,10 @@ def run(cfg: DictConfig) -> dict[str, float]:
     comp = g.pca.component
     pca = gen.pca(g.pca.bank) if comp is not None else None
     temperature, seed = float(g.temperature), int(g.seed)
-    sched, rng = stream_styles(gen, posteriors, temperature, seed, _plain(g.weights), _plain(g.transitions),
+    sched, rng = stream_styles(gen, posteriors, temperature, seed, plain(g.weights), plain(g.transitions),
                                float(g.blend_seconds), pca, comp, float(g.pca.amount))
-    x, sr = audio_mod.read_audio(g.audio)
-    gain = {"file": lambda: file_gain(str(g.audio), cfg.audio), "prefix": lambda: None, "off": lambda: 1.0}[
+    x, sr = audio_mod.read_audio(g.speech)
+    gain = {"file": lambda: file_gain(str(g.speech), gen.cfg.audio), "prefix": lambda: None, "off": lambda: 1.0}[
         str(s.loudness)]()
     sg = StreamingGenerator(gen, sched, gen.first_pose(g.first_pose, posteriors), sr, gain,
                             float(s.calibrate_seconds), float(g.blend_in_seconds), rng, temperature)
@@ -163,7 +162,7 @@ def run(cfg: DictConfig) -> dict[str, float]:
     embedding = style[0] if np.all(style == style[:1]) else style
     res = Result(out.field("pose"), out.field("root_pos"), out.field("root_rot"), out.field("quats"),
                  out.field("positions"), embedding, seed, template)
-    paths = gen.write([res], g.out, g.audio)
+    paths = gen.write([res], g.out, g.speech)
     log.info("wrote %s", paths[0])
     return {"frames": float(n), "chunk_ms": 1e3 * chunk / sr, "lookahead_ms": sg.lookahead_ms,
             "latency_ms_p50": percentile_ms(latency, 50), "latency_ms_p90": percentile_ms(latency, 90),

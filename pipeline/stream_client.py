@@ -19,6 +19,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from pipeline.cli import entry_point
+from pipeline.config import apply_overrides
 from pipeline.errors import UserError
 from pipeline.generation import pose_packets as pk
 from pipeline.io import atomic_path
@@ -131,15 +132,8 @@ def to_bvh(got: Received) -> bvh_mod.BVH:
 
 
 def client_config(argv: Sequence[str]):
-    """conf/stream/default.yaml's `client` node with key=value overrides."""
-    cfg = OmegaConf.load(STREAM_CONF).client
-    for item in argv:
-        if "=" not in item:
-            raise UserError(f"arguments must look like key=value, got {item!r}")
-        key = item.split("=", 1)[0]
-        if key not in cfg:
-            raise UserError(f"unknown option {key!r} (see conf/stream/default.yaml, client)")
-    return OmegaConf.merge(cfg, OmegaConf.from_dotlist(list(argv)))
+    """conf/stream/default.yaml's `client` node with the overrides of `argv` (Hydra's grammar)."""
+    return apply_overrides(OmegaConf.load(STREAM_CONF).client, argv)
 
 
 @entry_point

@@ -1,16 +1,11 @@
-"""Print the model's parameter count per module: `python -m pipeline.summary model=zeggs [n_joints=...]`.
+"""The model's parameter count per module (the command: `python -m pipeline.commands.summary model=zeggs`).
 
 The last line is `total_params N`.
 """
 from __future__ import annotations
 
-import sys
-from typing import Sequence
-
 from torch import nn
 
-from pipeline.cli import entry_point
-from pipeline.config import compose
 
 
 def count_params(module: nn.Module) -> int:
@@ -35,16 +30,3 @@ def summary_lines(model: nn.Module, depth: int = 2) -> list[str]:
     walk(model, "", 0)
     lines.append(f"total_params {count_params(model)}")
     return lines
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """Compose the config with the given Hydra overrides and print the model summary."""
-    from pipeline.model.zeggs import build_model
-
-    cfg = compose(list(sys.argv[1:] if argv is None else argv))
-    print("\n".join(summary_lines(build_model(cfg.model))))
-
-
-if __name__ == "__main__":
-    main()

@@ -8,14 +8,14 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from pipeline.config import PARAMS, ROOT, compose, load_params
+from pipeline.config import PARAMS, ROOT, compose, stage_config
 from pipeline.errors import UserError
 
 
 def test_committed_params_equal_composition_of_defaults() -> None:
     committed = yaml.safe_load(PARAMS.read_text())
     composed = OmegaConf.to_container(compose(), resolve=True)
-    assert committed == composed, "params.yaml is stale: run `python -m pipeline.config`"
+    assert committed == composed, "params.yaml is stale: run `python -m pipeline.commands.params`"
 
 
 def test_dvc_hydra_integration_is_configured() -> None:
@@ -29,16 +29,21 @@ def test_group_override_switches_dataset() -> None:
     assert cfg.data.raw_dir.endswith("clean")
 
 
-def test_dotted_overrides_on_params() -> None:
-    cfg = load_params(["features.mirror=false"])
-    assert cfg.features.mirror is False
+def test_stage_overrides_follow_hydra_grammar() -> None:
+    """Typed values, `+key=` adds, `~key` deletes, a group override composes conf/ (not a string "zeggs")."""
+    cfg = stage_config(["features.mirror=false", "train.iters=7", "+train.note=x", "~train.eval"],
+                       ["features", "train"])
+    assert cfg.features.mirror is False and cfg.train.iters == 7 and cfg.train.note == "x" and "eval" not in cfg.train
+    paper = stage_config(["model=zeggs"], ["model"])
+    assert paper.model.generator.hidden_dim == 1024  # the group's file, not the string "zeggs"
+    assert stage_config(["train.variants.all=[a,b]"], ["train"]).train.variants.all == ["a", "b"]
 
 
-def test_bad_overrides_are_user_errors() -> None:
+@pytest.mark.parametrize("bad", [["features.mirror"], ["features.nope=1"], ["+features.mirror=1"], ["~nope"],
+                                 ["train.iters=5,10"], ["data=no_such_dataset"], ["features.mirror=[a"]])
+def test_bad_overrides_are_user_errors(bad) -> None:
     with pytest.raises(UserError):
-        load_params(["features.mirror"])
-    with pytest.raises(UserError):
-        compose(["data=no_such_dataset"])
+        stage_config(bad, ["features", "train"])
 
 
 def test_stage_commands_exist_as_modules() -> None:

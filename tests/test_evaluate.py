@@ -14,7 +14,7 @@ import soundfile as sf
 import torch
 from omegaconf import OmegaConf
 
-from pipeline import evaluate as E
+from pipeline.evaluation import suite as E
 from pipeline.audio import speech_features
 from pipeline.config import compose
 from pipeline.data.zeggs_skeleton import zeggs_skeleton
@@ -91,9 +91,11 @@ def tiny_checkpoint(path: Path, skel: Any, stats: dict[str, np.ndarray]) -> None
     model = build_model(cfg, dt=1.0 / FPS)
     model.set_stats(stats)
     path.parent.mkdir(parents=True, exist_ok=True)
+    root = compose()  # the feature settings training stores with a model
     torch.save({"model": model.state_dict(), "model_cfg": cfg,
                 "skeleton": {"names": list(skel.names), "parents": [int(p) for p in skel.parents],
-                             "offsets": np.asarray(skel.offsets).tolist()}}, path)
+                             "offsets": np.asarray(skel.offsets).tolist()},
+                "audio": OmegaConf.to_container(root.audio), "features": OmegaConf.to_container(root.features)}, path)
 
 
 @pytest.fixture(scope="module")

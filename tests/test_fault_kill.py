@@ -50,7 +50,7 @@ def _clone(dest: Path) -> Path:
     env = _env()
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
         subprocess.run(cmd, cwd=dest, check=True, env=env, capture_output=True)
-    subprocess.run([sys.executable, "-m", "pipeline.config", *REDUCED], cwd=dest, env=env, check=True)
+    subprocess.run([sys.executable, "-m", "pipeline.commands.params", *REDUCED], cwd=dest, env=env, check=True)
     return dest
 
 
@@ -222,7 +222,7 @@ def test_kill_while_writing_the_checkpoint_resumes_bit_identically(tmp_path):
     from model_takes import make_features_dir
     from test_train import _params_file, _run, _same_state
 
-    from pipeline.train import load_checkpoint
+    from pipeline.model.training import load_checkpoint
 
     features = make_features_dir(tmp_path / "features", frames=200)
     _params_file(features, tmp_path, "train.iters=12", "train.checkpoint_every=2")

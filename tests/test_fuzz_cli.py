@@ -22,7 +22,7 @@ ZERO_HZ_WAV = ROOT / "tests" / "fuzz_regressions" / "audio_wav" / "2f94a144a6fbf
 
 def _generate(cwd: Path, audio: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "pipeline.generate", f"audio={audio}", "style=style.bvh",
+    return subprocess.run([sys.executable, "-m", "pipeline.commands.generate", f"speech={audio}", "style=style.bvh",
                            "out=out.bvh", "checkpoint=ckpt.pt", "min_style_frames=4"],
                           cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
 

@@ -73,19 +73,19 @@ def test_writes_inside_a_protected_folder_are_refused(tmp_path) -> None:
     assert (raw / "zeggs" / "info.csv").read_text() == "user's\n"
 
 
-def test_load_params_protects_the_raw_data_folders(tmp_path) -> None:
-    from pipeline.config import load_params
+def test_stage_config_protects_the_raw_data_folders(tmp_path) -> None:
+    from pipeline.config import stage_config
     from pipeline.io import protected
 
     try:
-        load_params([])  # the default synthetic corpus: only paths.raw
+        stage_config([], ["paths"])  # the default synthetic corpus: only paths.raw
         assert [p.name for p in protected()] == ["raw"]
-        load_params(["data.source=zeggs", f"data.info_csv={tmp_path}/u/info.csv", f"data.raw_dir={tmp_path}/u/clean",
-                     "data.extract=[]"])
+        stage_config(["data.source=zeggs", f"data.info_csv={tmp_path}/u/info.csv", f"data.raw_dir={tmp_path}/u/clean",
+                      "data.extract=[]"], ["paths"])
         assert {p.name for p in protected()} == {"raw", "u", "clean"}
-        load_params(["data.source=zeggs", "data.extract=[zeggs]", f"data.archive_dir={tmp_path}/z",
-                     f"data.archive={tmp_path}/z/Zeggs_data.zip", f"data.raw_dir={tmp_path}/x/clean",
-                     f"data.info_csv={tmp_path}/z/info.csv"])
+        stage_config(["data.source=zeggs", "data.extract=[zeggs]", f"data.archive_dir={tmp_path}/z",
+                      f"data.archive={tmp_path}/z/Zeggs_data.zip", f"data.raw_dir={tmp_path}/x/clean",
+                      f"data.info_csv={tmp_path}/z/info.csv"], ["paths"])
         assert {p.name for p in protected()} == {"raw", "z"}  # the extracted copy is the extract stage's output
     finally:
         from pipeline.io import protect
@@ -184,7 +184,7 @@ def _fill(folder: Path) -> None:
 
 def _bvh_tool(src: Path, dst: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "pipeline.motion.bvh", str(src), str(dst)], env=env,
+    return subprocess.run([sys.executable, "-m", "pipeline.commands.bvh", f"input={src}", f"output={dst}"], env=env,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -218,8 +218,8 @@ def test_analysis_on_a_full_disk_keeps_every_previous_table(tmp_path, small_fs) 
     (out / "descriptives.csv").write_text("previous\n")
     _fill(small_fs)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-m", "analysis", str(ratings), "--out", str(out)], env=env,
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-m", "pipeline.commands.analysis", f"ratings={ratings}", f"out={out}"],
+                          env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stderr
     lines = _errors(proc.stderr)
     assert lines == [f"error: {out}: cannot write output (No space left on device)"]

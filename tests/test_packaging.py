@@ -30,7 +30,7 @@ def test_installed_package_composes_its_own_conf(installed: Path, tmp_path: Path
     probe = _run_elsewhere(installed, tmp_path, "-c", "import pipeline.config as c; print(c.CONF_DIR)")
     assert probe.returncode == 0, probe.stderr
     assert Path(probe.stdout.strip()) == installed / "pipeline" / "conf"
-    run = _run_elsewhere(installed, tmp_path, "-m", "pipeline.summary", "model=tiny")
+    run = _run_elsewhere(installed, tmp_path, "-m", "pipeline.commands.summary", "model=tiny")
     assert run.returncode == 0, run.stderr[-2000:]
     assert "total_params" in run.stdout
 
@@ -38,7 +38,9 @@ def test_installed_package_composes_its_own_conf(installed: Path, tmp_path: Path
 def test_console_scripts_are_declared(installed: Path) -> None:
     (dist,) = installed.glob("zeroeggs_repro-*.dist-info")
     entry_points = (dist / "entry_points.txt").read_text()
-    for name, target in [("zeggs-generate", "pipeline.generate:main"), ("zeggs-stats", "analysis.__main__:main")]:
+    for name, target in [("zeggs-generate", "pipeline.commands.generate:main"),
+                         ("zeggs-stats", "pipeline.commands.analysis:main"),
+                         ("zeggs-train", "pipeline.stages.train:main")]:
         assert f"{name} = {target}" in entry_points
     assert (installed / "bin" / "zeggs-generate").is_file()
 

@@ -115,3 +115,13 @@ def test_metrics_and_plots_show(repro: Repro) -> None:
         out = subprocess.run([sys.executable, "-m", "dvc", *cmd], cwd=repro.path, env=repro.env, capture_output=True,
                              text=True)
         assert out.returncode == 0, out.stderr
+
+
+def test_the_finished_run_shared_through_a_remote_is_up_to_date_in_a_fresh_clone(repro: Repro, tmp_path) -> None:
+    """What a lab does with a finished run: push it, and a colleague's clone pulls it with nothing to rerun."""
+    sys.path.insert(0, str(ROOT / "tests" / "stages"))
+    from dvc_share import share_and_pull
+
+    share_and_pull(repro.path, tmp_path / "remote", tmp_path / "clone", [])
+    metrics = Path("reports/metrics.json")
+    assert (tmp_path / "clone" / metrics).read_bytes() == (repro.path / metrics).read_bytes()

@@ -12,6 +12,7 @@ import pytest
 import soundfile
 
 from pipeline import render as R
+from pipeline.commands.render import main as render_main
 
 FPS_BVH = 60
 
@@ -104,7 +105,7 @@ def clip(tmp_path: Path) -> Path:
 
 def test_render_mp4_with_sound_and_gif(clip: Path, tmp_path: Path) -> None:
     out, gif = tmp_path / "out" / "take.mp4", tmp_path / "out" / "take.gif"
-    R.main([str(clip), str(out), "--gif", str(gif), "--fps", "30", "--height", "240", "--gif-width", "200"])
+    render_main([f"clips={clip}", f"out={out}", f"gif={gif}", "fps=30", "height=240", "gif_width=200"])
     meta = next(imageio_ffmpeg.read_frames(str(out)))
     n_frames, secs = imageio_ffmpeg.count_frames_and_secs(str(out))
     assert meta["fps"] == pytest.approx(30.0)
@@ -152,7 +153,7 @@ def test_side_by_side_panels_and_explicit_wav(clip: Path, tmp_path: Path) -> Non
 
 def test_mute_gives_video_only(clip: Path, tmp_path: Path) -> None:
     out = tmp_path / "mute.mp4"
-    R.main([str(clip), str(out), "--mute", "--seconds", "0.5", "--fps", "10", "--height", "120"])
+    render_main([f"clips=[{clip}]", f"out={out}", "mute=true", "seconds=0.5", "fps=10", "height=120"])
     streams = probe(out)
     assert "Video:" in streams and "Audio:" not in streams
 
@@ -171,26 +172,28 @@ def test_end_sites_and_fingers_are_drawn(clip: Path) -> None:
 def test_bad_input_is_one_line_and_leaves_no_output(problem: str, clip: Path, tmp_path: Path,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "res" / "x.mp4"
-    args = [str(clip), str(out), "--gif", str(tmp_path / "res" / "x.gif")]
+    args = [f"clips={clip}", f"out={out}", f"gif={tmp_path / 'res' / 'x.gif'}"]
     if problem == "malformed":
         bad = tmp_path / "bad.bvh"
         bad.write_text(clip.read_text().replace("Frame Time", "Frame Tim", 1))
-        args[0] = str(bad)
+        args[0] = f"clips={bad}"
         culprit = bad
     elif problem == "missing":
-        args[0] = culprit = str(tmp_path / "nope.bvh")
+        culprit = tmp_path / "nope.bvh"
+        args[0] = f"clips={culprit}"
     elif problem == "bad_wav":
         culprit = tmp_path / "noise.wav"
         culprit.write_bytes(b"RIFF not really a wave file")
-        args += ["--wav", str(culprit)]
+        args += [f"wav={culprit}"]
     elif problem == "missing_wav":
         culprit = tmp_path / "gone.wav"
-        args += ["--wav", str(culprit)]
+        args += [f"wav={culprit}"]
     else:
         out = tmp_path / "res" / "x.avi"
-        args[1] = culprit = str(out)
+        culprit = out
+        args[1] = f"out={out}"
     with pytest.raises(SystemExit) as exc:
-        R.main(args)
+        render_main(args)
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and str(culprit) in err[0]

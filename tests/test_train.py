@@ -16,7 +16,7 @@ from omegaconf import OmegaConf
 
 from pipeline.config import ROOT, compose
 from pipeline.errors import UserError
-from pipeline.train import load_checkpoint, train
+from pipeline.model.training import load_checkpoint, train
 
 sys.path.insert(0, str(ROOT / "tests" / "model"))
 from model_takes import make_features_dir  # noqa: E402
@@ -102,7 +102,7 @@ def _params_file(features: Path, folder: Path, *extra: str) -> None:
 
 def _run(folder: Path, *args: str, wait: bool = True) -> subprocess.Popen | subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    cmd = [sys.executable, "-m", "pipeline.train", *args]
+    cmd = [sys.executable, "-m", "pipeline.stages.train", *args]
     if wait:
         return subprocess.run(cmd, cwd=folder, env=env, capture_output=True, text=True, timeout=300)
     return subprocess.Popen(cmd, cwd=folder, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -151,7 +151,7 @@ def test_ddp_two_processes_gloo(features, tmp_path):
     _params_file(features, tmp_path, "train.iters=4", "train.checkpoint_every=2", "train.device=cpu")
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     res = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port",
-                          "29517", "-m", "pipeline.train", "variant=all"], cwd=tmp_path, env=env,
+                          "29517", "-m", "pipeline.stages.train", "variant=all"], cwd=tmp_path, env=env,
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     metrics = json.loads((tmp_path / "models" / "all" / "metrics.json").read_text())
@@ -209,7 +209,7 @@ def test_precision_auto_is_bf16_on_cuda_only():
     import contextlib
     import warnings
 
-    from pipeline.train import autocast
+    from pipeline.model.training import autocast
 
     assert isinstance(autocast(torch.device("cpu"), "auto"), contextlib.nullcontext)
     with warnings.catch_warnings():  # without a GPU torch warns that CUDA autocast is disabled

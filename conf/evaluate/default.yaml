@@ -29,11 +29,9 @@ style_probe:
 figures:
   dpi: 110
   pca_window_s: 6.4              # non-overlapping clips embedded for the Fig. PCA scatter
-  pca_components: 2
   pc_shift_std: 1.0              # move along PC1 / PC2 by this many standard deviations
   pc_demo_style: Neutral         # the neutral clip moved along PC1/PC2
   pc_demo_seconds: 10.0
-  seed: 0
 previews:
   heldout: 2                     # held-out samples rendered side by side (GT | generated | mismatched)
   unseen: 1

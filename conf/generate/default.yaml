@@ -1,7 +1,9 @@
-# Generation: `python -m pipeline.generate key=value ...` and the generate@<set> DVC stages
-# (pipeline.generation.stage). Paths are relative to the working directory.
+# Generation options: the command `python -m pipeline.commands.generate key=value ...` (these keys bare,
+# `generate=paper` for conf/generate/paper.yaml) and, under `generate`, the generate@<set> DVC stages
+# (pipeline/stages/generate.py). The model's audio and pose feature settings come from its checkpoint.
+# Paths are relative to the working directory.
 checkpoint: models/all/checkpoint.pt
-audio: null            # speech file (any format the audio layer reads, any length)
+speech: null           # speech file (any format the audio layer reads, any length)
 # Style: a BVH example clip, a saved embedding (.npy), a style label (needs a label table), or a
 # list of them: several styles are blended by `weights`, or sequenced in time by `transitions`.
 style: null
@@ -34,7 +36,7 @@ device: cpu
 threads: null         # torch intra-op threads for the CLI and stages (null: torch's default)
 loop_threads: 1        # threads inside the per-frame loop (small matmuls; see benchmarks/generate.py); null: all
 label_window: 512      # frames per training window when building the label table
-# The DVC stages: python -m pipeline.generation.stage set=heldout|unseen
+# The DVC stages: python -m pipeline.stages.generate set=heldout|unseen
 stage:
   seeds: 2             # seeds per (take, style example): seed, seed + 1, ...
   temperature: 1.0

@@ -14,15 +14,13 @@ import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
 from pipeline import audio as audio_mod
-from pipeline.cli import entry_point
-from pipeline.config import load_params
 from pipeline.errors import UserError
 from pipeline.io import atomic_dir
 from pipeline.motion import bvh as bvh_mod
@@ -243,18 +241,3 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
         np.savez(tmp / "stats.npz", **stats)
     log.info("wrote %d clips, %d frames (%s) to %s", len(table), len(anim), ", ".join(BLOCKS), out_dir)
     return table
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.data.featurize [key=value ...]`: the DVC `features` stage."""
-    cfg = load_params(sys.argv[1:] if argv is None else argv)
-    from omegaconf import OmegaConf
-
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    processed = Path(plain["paths"]["processed"])
-    build(plain, processed / "manifest.csv", processed / "features")
-
-
-if __name__ == "__main__":
-    main()

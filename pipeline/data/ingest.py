@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import logging
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -30,10 +29,11 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from pipeline.cli import entry_point
-from pipeline.config import load_params
+from pipeline.audio import read_audio
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
+from pipeline.motion.bvh import read_bvh
+from pipeline.motion.mirror import mirror
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +45,6 @@ LENGTH_RATIO_SUFFIX = "_x_1_0"
 # `Frame Time: 0.016667` is 1/60 rounded to 6 decimals: compare frame rates to this relative precision.
 _FPS_REL_TOL = 1e-3
 # Used only while params.yaml lacks `data.max_audio_shortfall_s` / `data.max_offset_diff_cm`.
-_FALLBACK_SHORTFALL_S = 0.5
-_FALLBACK_OFFSET_DIFF_CM = 1e-3
 _TRUE = {"true", "1", "yes"}
 _FALSE = {"false", "0", "no"}
 
@@ -153,8 +151,6 @@ def _check_bvh(path: Path, fps: float, ref: _Skeleton | None, offset_tol: float,
 
     A release mirror take may carry its take's offsets or their mirror image (left and right swapped).
     """
-    from pipeline.motion.bvh import read_bvh
-
     bvh = read_bvh(path)
     motion = np.asarray(bvh.motion)
     n_channels = sum(len(c) for c in bvh.channels)
@@ -184,8 +180,6 @@ def _check_bvh(path: Path, fps: float, ref: _Skeleton | None, offset_tol: float,
 
 def _mirror_offsets(offsets: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """Bone offsets reflected across x = 0 with left and right joints swapped."""
-    from pipeline.motion.mirror import mirror
-
     identity = np.zeros((1, len(names), 4))
     identity[..., 0] = 1.0
     return mirror(identity, offsets[None], names)[1][0]
@@ -233,8 +227,6 @@ def offset_spread(skeletons: Sequence[_Skeleton]) -> pd.DataFrame:
 
 def _check_wav(path: Path, motion_seconds: float, max_shortfall_s: float) -> float:
     """Decode one audio file fully (readable, finite) and check it covers the motion; its length in s."""
-    from pipeline.audio import read_audio
-
     samples, sr = read_audio(path)
     seconds = samples.shape[0] / sr
     if seconds < motion_seconds - max_shortfall_s:
@@ -308,12 +300,9 @@ def write_manifest(table: pd.DataFrame, path: str | Path) -> None:
 # ---------------------------------------------------------------------------------------------
 # the stage
 # ---------------------------------------------------------------------------------------------
-def _tolerance(data: Mapping[str, Any], key: str, fallback: float) -> float:
-    value = data.get(key)
-    if value is None:
-        log.warning("params.yaml lacks data.%s: using %g", key, fallback)
-        return fallback
-    value = float(value)
+def _tolerance(data: Mapping[str, Any], key: str) -> float:
+    """data.<key> (conf/data/*.yaml), checked: a non-negative number."""
+    value = float(data[key])
     if not math.isfinite(value) or value < 0:
         raise UserError(f"data.{key} must be a non-negative number, got {value}")
     return value
@@ -322,10 +311,10 @@ def _tolerance(data: Mapping[str, Any], key: str, fallback: float) -> float:
 def run(cfg: Mapping[str, Any]) -> pd.DataFrame:
     """Validate the raw folder, write the manifest and the offset spread; the manifest table."""
     data = cfg["data"]
-    heldout = data.get("heldout_takes")
+    heldout = data["heldout_takes"]
     table, spread = validate_takes(data["raw_dir"], data["info_csv"], list(data["styles"]), float(data["fps"]),
-                                   _tolerance(data, "max_audio_shortfall_s", _FALLBACK_SHORTFALL_S),
-                                   _tolerance(data, "max_offset_diff_cm", _FALLBACK_OFFSET_DIFF_CM),
+                                   _tolerance(data, "max_audio_shortfall_s"),
+                                   _tolerance(data, "max_offset_diff_cm"),
                                    None if heldout is None else [str(t) for t in heldout])
     out = Path(cfg["paths"]["processed"]) / "manifest.csv"
     with atomic_path(out.with_name("offset_spread.csv")) as tmp:
@@ -338,16 +327,3 @@ def run(cfg: Mapping[str, Any]) -> pd.DataFrame:
              table["seconds"].sum() / 60.0, int((table["mirror"] == "release").sum()),
              ", ".join(f"{r.joint} {r.spread_cm:.3f} cm" for r in widest.itertuples()))
     return table
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.data.ingest [key=value ...]`: the DVC `ingest` stage."""
-    from omegaconf import OmegaConf
-
-    cfg = OmegaConf.to_container(load_params(list(sys.argv[1:] if argv is None else argv)), resolve=True)
-    run(cfg)  # type: ignore[arg-type]
-
-
-if __name__ == "__main__":
-    main()

@@ -10,17 +10,14 @@ from __future__ import annotations
 
 import logging
 import struct
-import sys
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, Iterator, Sequence
+from typing import BinaryIO, Iterator
 
 import numpy as np
 from tqdm import tqdm
 
-from pipeline.cli import entry_point
-from pipeline.config import load_params
 from pipeline.errors import UserError
 from pipeline.io import atomic_dir
 
@@ -266,16 +263,3 @@ def extract_clean(zip_path: str | Path, dest: str | Path) -> int:
                     raise UserError(f"unsafe path in archive: {entry.name}", archive.path)
                 archive.extract(entry, target)
     return len(wanted)
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.data.split_zip [key=value ...]`: the DVC `extract@zeggs` stage."""
-    data = load_params(list(sys.argv[1:] if argv is None else argv)).data
-    if not data.get("archive") or not data.get("extract_dir"):
-        raise UserError("data.archive (PATH/Zeggs_data.zip) and data.extract_dir must be set to extract an archive")
-    extract_clean(data.archive, data.extract_dir)
-
-
-if __name__ == "__main__":
-    main()

@@ -32,7 +32,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -44,8 +43,7 @@ from omegaconf import DictConfig, OmegaConf
 from scipy.ndimage import gaussian_filter1d
 from tqdm import tqdm
 
-from pipeline.cli import entry_point
-from pipeline.config import load_params
+from pipeline.data.espeak import ESPEAK_KEYS, espeak_speech
 from pipeline.data.room import ROOM_KEYS, apply_room
 from pipeline.data.speech_synth import SPEECH_KEYS, SpeechEvents, synthesize_speech
 from pipeline.data.zeggs_skeleton import standing_hips_height, toe_radius, zeggs_skeleton
@@ -592,7 +590,7 @@ def self_ik(
 
 def check_settings(synth: Mapping[str, Any]) -> None:
     """UserError naming the first setting that `synth` lacks (e.g. a params.yaml older than conf/synth)."""
-    hint = " (params.yaml older than conf/synth? regenerate it: python -m pipeline.config)"
+    hint = " (params.yaml older than conf/synth? regenerate it: python -m pipeline.commands.params)"
     for group, keys, have in (("synth", SYNTH_KEYS, synth), ("synth.motion", MOTION_KEYS, synth.get("motion", {})),
                               ("synth.speech", SPEECH_KEYS, synth.get("speech", {}))):
         missing = [k for k in keys if k not in have]
@@ -600,8 +598,6 @@ def check_settings(synth: Mapping[str, Any]) -> None:
             raise UserError(f"{group} lacks {', '.join(missing)}{hint}")
     if synth["voice"] not in VOICES:
         raise UserError(f"synth.voice must be one of {', '.join(VOICES)}, got {synth['voice']!r}")
-    from pipeline.data.espeak import ESPEAK_KEYS
-
     for group, keys, have in (("synth.espeak", ESPEAK_KEYS if synth["voice"] == "espeak" else (), synth["espeak"]),
                               ("synth.room", ROOM_KEYS + ("enabled",), synth["room"])):
         missing = [k for k in keys if k not in have]
@@ -668,8 +664,6 @@ def speak(duration: float, rng: np.random.Generator, sr: int, synth: Mapping[str
           ) -> tuple[np.ndarray, SpeechEvents]:
     """`duration` seconds of speech in the voice `synth.voice` selects: (wave at `sr`, its events)."""
     if synth["voice"] == "espeak":
-        from pipeline.data.espeak import espeak_speech
-
         return espeak_speech(duration, rng, sr, synth["espeak"])
     if synth["voice"] == "formant":
         return synthesize_speech(duration, rng, sr, synth["speech"])
@@ -773,18 +767,8 @@ def run(cfg: DictConfig) -> Path:
     check_settings(synth)
     out = Path(cfg.paths.synthetic)
     styles = list(cfg.data.styles)
-    fps = float(cfg.data.get("fps", 60))
+    fps = float(cfg.data.fps)
     with atomic_dir(out) as tmp:
         generate_corpus(tmp, synth, styles, int(cfg.seed), fps)
     log.info("wrote %d takes to %s", len(styles) * int(synth["takes_per_style"]), out)
     return out
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """CLI: `python -m pipeline.data.synthetic [key=value ...]`."""
-    run(load_params(list(sys.argv[1:] if argv is None else argv)))
-
-
-if __name__ == "__main__":
-    main()

@@ -9,27 +9,26 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from pipeline import metrics as M
 from pipeline.errors import UserError
 from pipeline.evaluation import figures as F
+from pipeline.evaluation.context import Context
+from pipeline.generation.generator import Generator
+from pipeline.generation.style import clip_windows, encode_examples, fit_pca
 from pipeline.motion import rotations as rot
 from pipeline.motion.features import decode
 from pipeline.motion.kinematics import fk
-
-if TYPE_CHECKING:
-    from pipeline.evaluate import Context
 
 log = logging.getLogger(__name__)
 
 
 def window_embeddings(gen: Any, anim: np.ndarray, clips: pd.DataFrame, window: int) -> tuple[np.ndarray, list[str]]:
     """Posterior means (N, D) of non-overlapping `window`-frame clips of every un-mirrored, un-resampled take."""
-    from pipeline.generation.style import clip_windows, encode_examples
-
     keep = clips
     if "mirror" in clips:
         keep = keep[~keep["mirror"].astype(str).str.lower().isin(["true", "1"])]
@@ -58,25 +57,18 @@ def moved_clip(gen: Any, speech: np.ndarray, embedding: np.ndarray, pca: Any, co
     return {"positions": gp, "relative": rel, "root_speed": root_speed}
 
 
-def model_figures(ctx: "Context", fig_dir: Path, plot_dir: Path) -> None:
+def model_figures(ctx: Context, fig_dir: Path, plot_dir: Path) -> None:
     """Fig. PCA, Fig. root movement and Fig. hand movement for the model of the held-out set."""
-    from omegaconf import OmegaConf
-
-    from pipeline import metrics as M
-    from pipeline.generate import Generator
-
     fcfg = ctx.ecfg["figures"]
     dpi = int(fcfg["dpi"])
     variant = str(ctx.cfg["generate"]["stage"]["sets"][ctx.ecfg["heldout_set"]]["model"])
     checkpoint = ctx.models / variant / "checkpoint.pt"
-    gen = Generator(checkpoint, cfg=OmegaConf.create(dict(ctx.cfg)))
+    gen = Generator(checkpoint, ctx.cfg["generate"])
     feats = ctx.processed / "features"
     anim = np.load(feats / "anim.npy", mmap_mode="r")
     clips = pd.read_csv(feats / "clips.csv")
     window = int(round(float(fcfg["pca_window_s"]) * gen.fps))
     mu, labels = window_embeddings(gen, anim, clips, window)
-    from pipeline.generation.style import fit_pca
-
     pca = fit_pca(mu)
     coords = pca.project(mu)[:, :2] * pca.std[:2]
     explained = (pca.std**2 / np.sum(pca.std**2))[:2]

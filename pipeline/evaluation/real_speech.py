@@ -23,6 +23,8 @@ import pandas as pd
 
 from pipeline import metrics as M
 from pipeline.errors import UserError
+from pipeline.generation.sets import central_window
+from pipeline.motion.kinematics import fk
 
 log = logging.getLogger(__name__)
 
@@ -111,9 +113,6 @@ def generate_scores(gen: Any, clips: Sequence[Path], examples: Sequence[Mapping[
                     style_max_frames: int) -> tuple[list[dict[str, Any]], list[np.ndarray]]:
     """Generate every clip x style example x seed from the training mean pose; one (matched, shifted) row each,
     and the clips' speech features."""
-    from pipeline.generation.stage import central_window
-    from pipeline.motion.kinematics import fk
-
     rows, feats = [], []
     names, parents = list(gen.skeleton.names), np.asarray(gen.skeleton.parents)
     dt = 1.0 / gen.fps

@@ -230,15 +230,17 @@ def _ratings_seeds() -> tuple[bytes, ...]:
 
 def read_ratings_case(path: Path) -> None:
     """`python -m analysis`: load and validate the runs, then the whole analysis."""
-    from analysis.options import Options
+    from analysis.options import options_from_mapping
     from analysis.ratings import load_runs
     from analysis.report import analyse
+    from pipeline.config import compose
 
-    runs = load_runs(path, Options())
+    options = options_from_mapping(compose().stats.analysis)
+    runs = load_runs(path, options)
     for run in runs:
         _require(run.cells.shape == (len(run.participants), len(run.systems), len(run.styles)), "cells shape")
         _require(bool(np.isfinite(run.cells).all()), "non-finite cell means")
-    res = analyse(runs, Options())
+    res = analyse(runs, options)
     _require(len(res.descriptives) > 0, "no descriptives")
 
 
@@ -325,7 +327,7 @@ def read_checkpoint_case(path: Path) -> None:
 
 @functools.cache
 def _override_seeds() -> tuple[bytes, ...]:
-    return (b"seed=3\ntemperature=0.5\naudio=a.wav\n", b"train.iters=5\nmodel.speech.hidden_dim=8\nseed=1\n",
+    return (b"seed=3\ntemperature=0.5\nspeech=a.wav\n", b"train.iters=5\nmodel.speech.hidden_dim=8\nseed=1\n",
             b"style=[a.bvh,b.bvh]\nweights=[0.5,0.5]\nfeatures.mirror=false\n")
 
 
@@ -335,16 +337,15 @@ def _hydra_seeds() -> tuple[bytes, ...]:
 
 
 def read_overrides_case(path: Path) -> None:
-    """Stage CLI arguments (one per line): params.yaml overrides and generate's bare options."""
+    """Stage CLI arguments (one per line): params.yaml overrides, and the generate command's options."""
     from omegaconf import DictConfig
 
-    from pipeline.config import load_params
-    from pipeline.generate import apply_overrides
+    from pipeline.config import full_config
+    from pipeline.generation.generator import generate_options
 
     args = path.read_bytes().decode("utf-8", errors="surrogateescape").splitlines()
-    cfg = load_params(args)
-    _require(isinstance(cfg, DictConfig), "not a config")
-    apply_overrides(cfg, [a for a in args if a.split("=", 1)[0].split(".")[0] in cfg.generate])
+    _require(isinstance(full_config(args), DictConfig), "not a config")
+    generate_options([a for a in args if a.split("=", 1)[0].split(".")[0] in ("seed", "speech", "style")])
 
 
 def read_hydra_case(path: Path) -> None:

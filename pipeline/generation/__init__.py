@@ -1,4 +1,3 @@
-"""Generation: checkpoints, the fast recurrent loop, style control, CSV batch mode and the DVC stages.
-
-The user-facing API and CLI are in `pipeline.generate`; these modules hold its parts.
-"""
+"""Generation: checkpoints, the fast recurrent loop, style control, the `Generator` API (`generator.py`),
+CSV batch mode and the evaluation's output sets. The commands are in `pipeline.commands`, the DVC stages in
+`pipeline.stages`."""

@@ -20,6 +20,7 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from pipeline.errors import UserError, reason
+from pipeline.generation.generator import Generator, staged
 
 log = logging.getLogger(__name__)
 
@@ -142,16 +143,13 @@ def check_inputs(jobs: list[Job], csv_path: str | Path) -> None:
                 raise UserError(f"row {job.row}: {what} file not found: {path}", csv_path)
 
 
-def run_batch(cfg: DictConfig) -> list[Path]:
-    """Generate every job of `cfg.generate.batch` into `cfg.generate.out_dir` (default: the CSV's folder)."""
-    from pipeline.generate import Generator, staged
-
-    g = cfg.generate
+def run_batch(g: DictConfig) -> list[Path]:
+    """Generate every job of the options' `batch` CSV into their `out_dir` (default: the CSV's folder)."""
     csv_path = Path(g.batch)
     jobs = parse_jobs(csv_path)
     check_inputs(jobs, csv_path)
     out_dir = Path(g.out_dir) if g.out_dir is not None else csv_path.parent
-    gen = Generator(cfg=cfg)
+    gen = Generator(None, g)
     written: list[Path] = []
     rows = []
     with staged(out_dir) as tmp:

@@ -16,6 +16,9 @@ from pipeline.motion.skeleton import Skeleton
 log = logging.getLogger(__name__)
 
 REQUIRED_KEYS = ("model", "skeleton")
+# The feature settings a model was trained with (conf/audio, conf/features): generation computes its inputs
+# with these, never with today's conf/, so a checkpoint always hears and poses as in training.
+SETTINGS = ("audio", "features")
 
 
 @dataclass
@@ -26,6 +29,8 @@ class Loaded:
     skeleton: Skeleton
     model_cfg: dict[str, Any]
     path: Path
+    audio: dict[str, Any]         # the `audio` settings of its training (speech features)
+    features: dict[str, Any]      # the `features` settings of its training (pose features, gaze distance)
 
 
 def model_config(ckpt: dict[str, Any]) -> dict[str, Any]:
@@ -115,6 +120,11 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
         cfg = model_config(ckpt)
     except (TypeError, ValueError, KeyError) as err:
         raise UserError(f"checkpoint model config is malformed ({reason(err)})", path) from None
+    settings = {k: ckpt.get(k) for k in SETTINGS}
+    missing = [k for k, v in settings.items() if not isinstance(v, dict)]
+    if missing:
+        raise UserError(f"checkpoint has no `{missing[0]}` settings (those of its training); retrain it, or "
+                        "re-import the release with `python -m pipeline.commands.importer`", path)
     skeleton = _skeleton(ckpt["skeleton"], path)
     model = _build(cfg, _state_dict(ckpt["model"], path), path)
     if model.layout.n_joints != skeleton.num_joints:
@@ -122,4 +132,4 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
                         path)
     model.to(device).eval()
     log.info("loaded %s (%d joints, style dim %d)", path, skeleton.num_joints, model.style_dim)
-    return Loaded(model, skeleton, cfg, path)
+    return Loaded(model, skeleton, cfg, path, dict(settings["audio"]), dict(settings["features"]))

@@ -1,4 +1,4 @@
-"""Build the style-label table of a trained model: `python -m pipeline.generation.labels [model=all]`.
+"""Build the style-label table of a trained model (the `labels` stage, `pipeline/stages/labels.py`).
 
 ZeroEGGS v1 has no label input; "style by label" here means the mean style posterior of that
 label's training clips (encoded in windows of `generate.label_window` frames), saved beside the
@@ -8,17 +8,13 @@ for PCA control.
 from __future__ import annotations
 
 import logging
-import sys
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
-from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.generation.checkpoint import load_checkpoint
-from pipeline.generation.stage import stage_config
 from pipeline.generation.style import LABELS_FILE, LabelTable, build_label_table
 
 log = logging.getLogger(__name__)
@@ -38,19 +34,3 @@ def build(checkpoint: str | Path, features_dir: str | Path, window: int, out: st
     table.save(out)
     log.info("wrote %d labels from %d windows to %s", len(table.labels), len(table.bank_mu), out)
     return table
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """The CLI: `model=<variant>` (default all) picks models/<variant>/checkpoint.pt; `out=PATH` the table."""
-    args = list(sys.argv[1:] if argv is None else argv)
-    picked = {k: a.split("=", 1)[1] for a in args for k in ("model", "out") if a.startswith(f"{k}=")}
-    rest = [a for a in args if not a.startswith(("model=", "out="))]
-    _, cfg = stage_config(["set=heldout"] + rest)
-    variant = picked.get("model", "all")
-    build(Path(cfg.paths.models) / variant / "checkpoint.pt", Path(cfg.paths.processed) / "features",
-          int(cfg.generate.label_window), picked.get("out"))
-
-
-if __name__ == "__main__":
-    main()

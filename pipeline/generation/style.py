@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from pipeline.errors import UserError
+from pipeline.io import atomic_path
 from pipeline.model.zeggs import ZeroEGGS
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.features import extract
@@ -228,8 +229,6 @@ class LabelTable:
 
     def save(self, path: str | Path) -> None:
         """Write as .npz (plain arrays, no pickles), atomically."""
-        from pipeline.io import atomic_path
-
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(fh, labels=np.array(self.labels), mu=self.mu, logvar=self.logvar,

@@ -12,15 +12,13 @@ from __future__ import annotations
 
 import logging
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import torch
 from torch import nn
 
-from pipeline.cli import entry_point
 from pipeline.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -185,24 +183,3 @@ def import_style_encoder(path: str | Path, module: nn.Module) -> AuthorsCheckpoi
 def import_decoder(path: str | Path, module: nn.Module) -> AuthorsCheckpoint:
     """Load the authors' decoder.pt ('normal' recurrent decoder) into our GestureGenerator."""
     return _load(path, module, DECODER_KEYS)
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.model.importer release=DIR out=DIR`: a release folder -> DIR/checkpoint.pt."""
-    from pipeline.model.release import base_model_config, import_release
-
-    args: dict[str, str] = {}
-    for item in sys.argv[1:] if argv is None else argv:
-        key, sep, value = item.partition("=")
-        if not sep or key not in ("release", "out") or not value:
-            raise UserError(f"usage: python -m pipeline.model.importer release=DIR out=DIR (got {item!r})")
-        args[key] = value
-    if set(args) != {"release", "out"}:
-        raise UserError("usage: python -m pipeline.model.importer release=DIR out=DIR")
-    path = import_release(args["release"], args["out"], base_model_config())
-    print(path)
-
-
-if __name__ == "__main__":
-    main()

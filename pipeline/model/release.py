@@ -23,7 +23,6 @@ from typing import Any, Mapping
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
@@ -150,8 +149,11 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping) -> Path:
-    """Convert a release folder into `out/checkpoint.pt` (written atomically); returns its path."""
+def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping, settings: Mapping) -> Path:
+    """Convert a release folder into `out/checkpoint.pt` (written atomically); returns its path.
+
+    `settings` are the `audio` and `features` settings stored with it (generation computes its inputs with them).
+    """
     if Path(out).exists() and not Path(out).is_dir():
         raise UserError("out must be a folder (the checkpoint is written into it)", out)
     paths = release_paths(Path(release))
@@ -183,14 +185,8 @@ def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping
               "audio_std": "pooled", "offsets": "mean local joint positions of stats.npz (outputs use the style BVH's)"}
     target = Path(out) / CHECKPOINT
     with atomic_path(target) as tmp:
-        torch.save({"model": model.state_dict(), "model_cfg": cfg, "skeleton": skeleton, "source": source}, tmp)
+        torch.save({"model": model.state_dict(), "model_cfg": cfg, "skeleton": skeleton, "source": source,
+                    "audio": dict(settings["audio"]), "features": dict(settings["features"])}, tmp)
     log.info("imported %s (%d joints, %d parameters) into %s", release, len(names),
              sum(p.numel() for p in model.parameters()), target)
     return target
-
-
-def base_model_config() -> dict[str, Any]:
-    """conf/model/zeggs.yaml as a plain dict (the v1 network: dropouts and the rest the release does not say)."""
-    from pipeline.config import CONF_DIR
-
-    return OmegaConf.to_container(OmegaConf.load(CONF_DIR / "model" / "zeggs.yaml"), resolve=True)  # type: ignore

@@ -7,7 +7,6 @@ has a position channel replaced by that channel's value (as Blender and the ZEGG
 """
 from __future__ import annotations
 
-import argparse
 import functools
 import io
 import logging
@@ -22,7 +21,6 @@ from typing import Sequence
 
 import numpy as np
 
-from pipeline.cli import entry_point
 from pipeline.errors import UserError
 from pipeline.io import atomic_path
 from pipeline.motion import rotations as rot
@@ -884,32 +882,3 @@ def benchmark_io(n_joints: int = 75, n_frames: int = 10_000, repeats: int = 5, s
             writes.append(t1 - t0)
             reads.append(t2 - t1)
     return {"bvh_read_s": statistics.median(reads), "bvh_write_s": statistics.median(writes)}
-
-
-# ---------------------------------------------------------------------------------------------- CLI
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """Read a BVH, optionally resample it to --fps, and write it back."""
-    parser = argparse.ArgumentParser(prog="python -m pipeline.motion.bvh", description=main.__doc__)
-    parser.add_argument("input", type=Path, help="BVH file to read")
-    parser.add_argument("output", type=Path, help="BVH file to write")
-    parser.add_argument("--fps", type=float, default=None, help="resample to this frame rate")
-    parser.add_argument("--precision", type=int, default=6, help="decimals of the channel values (default 6)")
-    args = parser.parse_args(argv)
-    if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
-        raise UserError(f"--fps must be a positive number, got {args.fps}")
-    if not 0 <= args.precision <= 15:
-        raise UserError(f"--precision must be 0..15, got {args.precision}")
-    bvh = read_bvh(args.input)
-    log.info("read %s: %d joints, %d frames at %.3f fps", args.input, len(bvh.names), bvh.n_frames, bvh.fps)
-    if args.fps is not None:
-        bvh = resample(bvh, args.fps)
-        log.info("resampled to %d frames at %g fps", bvh.n_frames, args.fps)
-    write_bvh(args.output, bvh, args.precision)
-    log.info("wrote %s", args.output)
-
-
-if __name__ == "__main__":
-    main()

@@ -65,3 +65,11 @@ def assert_abs(actual, expected, atol: float, what: str) -> None:
     ok = ~np.isnan(e)
     err = np.abs(a[ok] - e[ok])
     assert err.size == 0 or err.max() <= atol, f"{what}: max absolute error {err.max():.3g}"
+
+
+def paper_options(**overrides):
+    """The analysis options of conf/stats/paper.yaml (their one source), with keyword overrides."""
+    from analysis.options import options_from_mapping
+    from pipeline.config import compose
+
+    return options_from_mapping(compose().stats.analysis, **overrides)

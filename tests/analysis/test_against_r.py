@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import LEVELS, PARAMETRIC, R_DIR, assert_abs, assert_rel, cell_mean_frame, read_reference
+from conftest import paper_options, LEVELS, PARAMETRIC, R_DIR, assert_abs, assert_rel, cell_mean_frame, read_reference
 
 from analysis.anova import rm_anova
 from analysis.art import aligned_ranks, art_anova, art_contrasts
 from analysis.normality import normality
-from analysis.options import Options
 from analysis.posthoc import emmeans_pairwise
 from analysis.ratings import load_runs
 
@@ -20,13 +19,13 @@ SW_ATOL = 1e-6
 
 
 def _run(design: str):
-    return load_runs(R_DIR / design / "ratings.csv", Options())[0]
+    return load_runs(R_DIR / design / "ratings.csv", paper_options())[0]
 
 
 @pytest.mark.parametrize("design", PARAMETRIC)
 def test_rm_anova_matches_afex(design):
     run = _run(design)
-    out = rm_anova(run.cells, run.factors, Options()).set_index("effect")
+    out = rm_anova(run.cells, run.factors, paper_options()).set_index("effect")
     ref = read_reference(design, "anova.csv").set_index("effect")
     assert list(out.index) == list(ref.index)
     for col in ("df1", "df2", "F", "pes"):
@@ -37,7 +36,7 @@ def test_rm_anova_matches_afex(design):
 @pytest.mark.parametrize("design", PARAMETRIC)
 def test_sphericity_matches_car(design):
     run = _run(design)
-    out = rm_anova(run.cells, run.factors, Options()).set_index("effect")
+    out = rm_anova(run.cells, run.factors, paper_options()).set_index("effect")
     ref = read_reference(design, "sphericity.csv").set_index("effect")
     sub = out.loc[ref.index]
     assert_rel(sub["mauchly_W"], ref["W"], STAT_RTOL, f"{design} Mauchly W")

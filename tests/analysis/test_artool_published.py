@@ -30,8 +30,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import paper_options
+
 from analysis.art import aligned_ranks, art_contrasts
-from analysis.options import Options
 from analysis.ratings import load_runs
 from analysis.report import analyse_run
 
@@ -136,9 +137,9 @@ def test_elkin_ab_through_the_ratings_pipeline(tmp_path):
             for i in range(ELKIN_AB.shape[0]) for j, (a, b) in enumerate(ELKIN_CELLS)]
     path = tmp_path / "ratings.csv"
     pd.DataFrame(rows).to_csv(path, index=False, float_format="%.17g")
-    (run,) = load_runs(path, Options())
+    (run,) = load_runs(path, paper_options())
     assert run.systems == ["A1", "A2"] and run.styles == ["B1", "B2"]
-    post = analyse_run(run, Options(p_adjust="none"))["posthoc"]
+    post = analyse_run(run, paper_options(p_adjust="none"))["posthoc"]
     artc = post[(post["method"] == "art_c") & (post["term"] == "system:style")].set_index("contrast")
     for contrast, printed in ELKIN_AB_T.items():
         _assert_printed(float(artc.loc[contrast, "t"]), printed, f"ElkinAB via ratings {contrast}")
@@ -153,7 +154,7 @@ def test_aligned_ranks_equal_original_artool(table):
         y, expected, names = HIGGINS1.ravel(), HIGGINS1_ART, ["Row", "Column"]
         cell = np.repeat(np.arange(9), 4)
         codes = [cell // 3, cell % 3]
-    ranks = aligned_ranks(y, codes, names, Options().rank_digits)
+    ranks = aligned_ranks(y, codes, names, paper_options().rank_digits)
     assert list(ranks) == list(expected)
     for term, ref in expected.items():
         np.testing.assert_array_equal(ranks[term], np.ravel(ref), err_msg=f"{table} {term}")

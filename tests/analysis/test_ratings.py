@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from conftest import paper_options
+
 from analysis.errors import UserError
-from analysis.options import Options
 from analysis.ratings import level_order, load_runs
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,7 +37,7 @@ def test_level_order_canonical_or_first_appearance():
 def test_pages_are_averaged_and_extra_columns_ignored(tmp_path):
     rows = [r + ",ignored" for r in _complete()]
     path = _design(tmp_path, rows, HEADER.strip() + ",comment\n")
-    run = load_runs(path, Options())[0]
+    run = load_runs(path, paper_options())[0]
     assert run.cells.shape == (3, 4, 1) and not run.two_factor
     # P0, GT: pages 0 and 1 rate 0 and 3
     assert run.cells[0, 0, 0] == pytest.approx(1.5)
@@ -56,7 +57,7 @@ def test_bad_files_raise_one_line_user_errors(tmp_path, mutate, message):
     path = _design(tmp_path, _complete())
     path.write_text(mutate(path.read_text()))
     with pytest.raises(UserError) as err:
-        load_runs(path, Options())
+        load_runs(path, paper_options())
     assert message in str(err.value) and str(path) in str(err.value) and "\n" not in str(err.value)
 
 
@@ -64,8 +65,8 @@ def test_missing_cell_is_an_error_or_a_listed_exclusion(tmp_path):
     rows = [r for r in _complete(4) if not r.startswith("nat,ours,P2,0,MM") and not r.startswith("nat,ours,P2,1,MM")]
     path = _design(tmp_path, rows)
     with pytest.raises(UserError, match="participant 'P2' .* no rating for cell"):
-        load_runs(path, Options(incomplete="error"))
-    run = load_runs(path, Options())[0]
+        load_runs(path, paper_options(incomplete="error"))
+    run = load_runs(path, paper_options())[0]
     assert run.excluded == [("P2", "MM")] and run.participants == ["P0", "P1", "P3"]
 
 

@@ -7,10 +7,13 @@ import numpy as np
 import pytest
 import yaml
 
-from analysis.options import Options
+from conftest import paper_options
+
 from analysis.ratings import load_runs
 from analysis.report import descriptives
-from analysis.simulate import calibrate, main, rating_moments, simulate
+from analysis.simulate import calibrate, rating_moments, simulate
+from pipeline.commands.analysis import main as stats_main
+from pipeline.stages.simulate_ratings import main
 
 ROOT = Path(__file__).resolve().parents[2]
 CONF = yaml.safe_load((ROOT / "conf" / "stats" / "paper.yaml").read_text())
@@ -20,14 +23,16 @@ CONF = yaml.safe_load((ROOT / "conf" / "stats" / "paper.yaml").read_text())
 def simulated(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sim")
     params = tmp / "params.yaml"
-    params.write_text(yaml.safe_dump({"stats": CONF}))
-    out = tmp / "ratings" / "simulated.csv"
-    main(["--params", str(params), "--out", str(out)])
-    return params, out
+    params.write_text(yaml.safe_dump({"stats": CONF, "paths": {"ratings": str(tmp / "ratings")}}))
+    main([f"paths.ratings={tmp / 'ratings'}"])  # the committed params.yaml: its stats are conf/stats/paper.yaml
+    return params, tmp / "ratings" / "simulated.csv"
 
 
-def test_options_defaults_are_the_config():
-    opts = Options()
+def test_options_hold_no_defaults_of_their_own():
+    """conf/stats/paper.yaml is the one source of the analysis options."""
+    with pytest.raises(TypeError):
+        paper_options()
+    opts = paper_options()
     for key, value in CONF["analysis"].items():
         got = getattr(opts, key)
         assert (list(got) if isinstance(got, tuple) else got) == value, key
@@ -41,7 +46,7 @@ def test_calibration_round_trip():
 
 
 def test_design_of_the_paper(simulated):
-    runs = load_runs(simulated[1], Options(incomplete="error"))
+    runs = load_runs(simulated[1], paper_options(incomplete="error"))
     assert len(runs) == 6
     assert sum(len(r.participants) for r in runs) == 131 and min(len(r.participants) for r in runs) >= 20
     for run in runs:
@@ -59,7 +64,7 @@ def test_design_of_the_paper(simulated):
 
 def test_table2_reproduced_within_tolerance(simulated):
     sim = CONF["simulate"]
-    for run in load_runs(simulated[1], Options()):
+    for run in load_runs(simulated[1], paper_options()):
         d = descriptives(run)
         d = d[d["style"] == ""].set_index("system")
         for system, (mean, sd) in sim["targets"][run.study][run.dataset].items():
@@ -70,8 +75,8 @@ def test_table2_reproduced_within_tolerance(simulated):
 
 def test_same_params_byte_identical_and_seed_matters(simulated, tmp_path):
     params, out = simulated
-    again = tmp_path / "again.csv"
-    main(["--params", str(params), "--out", str(again)])
+    again = tmp_path / "simulated.csv"
+    main([f"paths.ratings={tmp_path}"])
     assert again.read_bytes() == out.read_bytes()
     other = dict(CONF["simulate"], seed=CONF["simulate"]["seed"] + 1)
     assert not simulate(other)["rating"].equals(simulate(CONF["simulate"])["rating"])
@@ -79,12 +84,10 @@ def test_same_params_byte_identical_and_seed_matters(simulated, tmp_path):
 
 @pytest.mark.slow
 def test_stats_cli_on_the_simulation_is_deterministic(simulated, tmp_path):
-    from analysis.__main__ import main as stats_main
-
     params, ratings = simulated
     outs = []
     for name in ("a", "b"):
-        stats_main([str(ratings), "--out", str(tmp_path / name), "--params", str(params)])
+        stats_main([f"ratings={ratings}", f"out={tmp_path / name}"])
         outs.append(tmp_path / name)
     for f in ("anova.csv", "posthoc.csv", "descriptives.csv", "table.csv", "table.md", "normality.csv"):
         assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
@@ -95,7 +98,7 @@ def test_simulation_shows_the_papers_reported_effects(simulated):
     """The yaml's claim: the default seed gives the post-hoc pattern the paper reports."""
     from analysis.report import analyse
 
-    res = analyse(load_runs(simulated[1], Options()), Options())
+    res = analyse(load_runs(simulated[1], paper_options()), paper_options())
     sel = dict(zip(zip(res.selection["study"], res.selection["dataset"]), res.selection["selected"]))
     ph = res.posthoc[res.posthoc["term"] == "system"]
     keep = [(m == "emmeans") == (sel[(s, d)] == "rm_anova")

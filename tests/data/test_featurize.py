@@ -117,7 +117,7 @@ def test_speed_augmentation_adds_shorter_copies(corpus) -> None:
 
 def test_missing_manifest_is_a_one_line_error(tmp_path) -> None:
     (tmp_path / "params.yaml").write_text(OmegaConf.to_yaml(compose()))
-    out = subprocess.run([sys.executable, "-m", "pipeline.data.featurize"], cwd=tmp_path, capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "pipeline.stages.features"], cwd=tmp_path, capture_output=True,
                          text=True)
     assert out.returncode == 2
     assert out.stderr.strip().count("\n") == 0 and "manifest" in out.stderr

@@ -228,7 +228,7 @@ def test_bad_info_csv(tmp_path: Path) -> None:
 
 def _run_cli(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, "-m", "pipeline.data.ingest", *overrides], cwd=tmp_path, env=env,
+    return subprocess.run([sys.executable, "-m", "pipeline.stages.ingest", *overrides], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
 
 

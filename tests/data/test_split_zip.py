@@ -102,12 +102,12 @@ def test_extract_stage_cli(tmp_path: Path) -> None:
         z.writestr("Zeggs_data/clean/a.bvh", b"a")
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = tmp_path / "extracted" / "clean"
-    ok = subprocess.run([sys.executable, "-m", "pipeline.data.split_zip", f"data.archive={archive}",
+    ok = subprocess.run([sys.executable, "-m", "pipeline.stages.extract", f"data.archive={archive}",
                          f"data.extract_dir={out}"], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     assert (out / "a.bvh").read_bytes() == b"a"
     # extracting into the user's raw folder is refused by the write guard (data/raw is paths.raw)
-    bad = subprocess.run([sys.executable, "-m", "pipeline.data.split_zip", "data.source=zeggs", "data.extract=[zeggs]",
+    bad = subprocess.run([sys.executable, "-m", "pipeline.stages.extract", "data.source=zeggs", "data.extract=[zeggs]",
                           f"data.archive={archive}", f"data.archive_dir={archive.parent}",
                           f"data.extract_dir={archive.parent / 'clean'}"],
                          cwd=tmp_path, env=env, capture_output=True, text=True)

@@ -52,7 +52,7 @@ def test_each_model_folder_lists_the_takes_it_used(tmp_path: Path) -> None:
     from model_takes import make_features_dir
     from test_train import FAST
 
-    from pipeline.train import train
+    from pipeline.model.training import train
 
     features = make_features_dir(tmp_path / "features", frames=200)
     clips = pd.read_csv(features / "clips.csv")

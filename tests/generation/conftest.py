@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 import soundfile as sf
 import torch
+from omegaconf import OmegaConf
 
 from pipeline import audio as audio_mod
 from pipeline.config import compose
@@ -65,8 +66,14 @@ def write_speech(path: Path, seconds: float, seed: int, sr: int = 16000) -> Path
     return path
 
 
+def settings() -> dict:
+    """The `audio` and `features` settings a checkpoint carries: those of conf/ (as training stores them)."""
+    cfg = compose()
+    return {"audio": OmegaConf.to_container(cfg.audio), "features": OmegaConf.to_container(cfg.features)}
+
+
 def save_checkpoint(path: Path, model, layout: str = "architecture") -> Path:
-    """A checkpoint as docs/ARCHITECTURE.md describes it, or as pipeline.train writes it ("train")."""
+    """A checkpoint as docs/ARCHITECTURE.md describes it, or as pipeline.model.training writes it ("train")."""
     path.parent.mkdir(parents=True, exist_ok=True)
     skeleton = {"names": list(NAMES), "parents": PARENTS.tolist(), "offsets": OFFSETS.tolist()}
     if layout == "architecture":
@@ -75,7 +82,7 @@ def save_checkpoint(path: Path, model, layout: str = "architecture") -> Path:
     else:
         ckpt = {"model": model.state_dict(), "iteration": 0, "model_config": dict(TINY), "n_joints": len(NAMES),
                 "audio_dim": 81, "dt": 1.0 / 60.0, "skeleton": {**skeleton, "fps": 60.0}}
-    torch.save(ckpt, path)
+    torch.save({**ckpt, **settings()}, path)
     return path
 
 
@@ -149,6 +156,6 @@ def ws(tmp_path_factory) -> Workspace:
 @pytest.fixture(scope="session")
 def gen(ws):
     """A Generator on the tiny checkpoint."""
-    from pipeline.generate import Generator, default_config
+    from pipeline.generation.generator import Generator, generate_options
 
-    return Generator(cfg=default_config([f"checkpoint={ws.checkpoint}"]))
+    return Generator(None, generate_options([f"checkpoint={ws.checkpoint}"]))

@@ -95,7 +95,7 @@ def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
 
 
 @pytest.mark.parametrize("args,match", [([], "no output folder"), (["opset=16"], "opset must be 17"),
-                                        (["bogus=1"], "unknown option")])
+                                        (["bogus=1"], "bogus")])
 def test_export_errors_are_one_line_and_leave_nothing(ws, tmp_path, capsys, args, match):
     from pipeline.export_onnx import main
 

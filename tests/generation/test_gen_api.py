@@ -154,13 +154,13 @@ def test_frame_range_selects_the_example_frames(gen, ws) -> None:
 
 
 def test_long_audio_in_small_chunks_equals_one_chunk(ws, tmp_path) -> None:
-    from pipeline.generate import Generator, default_config
+    from pipeline.generation.generator import Generator, generate_options
 
     from conftest import write_speech
 
     long = write_speech(tmp_path / "long.wav", 12.0, 3)
-    small = Generator(cfg=default_config([f"checkpoint={ws.checkpoint}", "chunk_frames=50"]))
-    big = Generator(cfg=default_config([f"checkpoint={ws.checkpoint}", "chunk_frames=2000"]))
+    small = Generator(None, generate_options([f"checkpoint={ws.checkpoint}", "chunk_frames=50"]))
+    big = Generator(None, generate_options([f"checkpoint={ws.checkpoint}", "chunk_frames=2000"]))
     a = small.generate(long, str(ws.happy), seed=2)[0]
     b = big.generate(long, str(ws.happy), seed=2)[0]
     assert len(a.pose) == 720
@@ -181,27 +181,27 @@ def test_bad_style_clips_are_user_errors(gen, ws, attr, frames, match) -> None:
 
 
 def test_bad_audio_and_checkpoint_are_user_errors(gen, ws, tmp_path) -> None:
-    from pipeline.generate import Generator, default_config
+    from pipeline.generation.generator import Generator, generate_options
 
     with pytest.raises(UserError, match="garbage.wav"):
         gen.generate(ws.garbage_wav, str(ws.happy))
     with pytest.raises(UserError, match="checkpoint not found"):
-        Generator(cfg=default_config([f"checkpoint={tmp_path / 'none.pt'}"]))
+        Generator(None, generate_options([f"checkpoint={tmp_path / 'none.pt'}"]))
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(UserError, match="cannot read checkpoint"):
-        Generator(cfg=default_config([f"checkpoint={bad}"]))
+        Generator(None, generate_options([f"checkpoint={bad}"]))
     with pytest.raises(UserError, match="style embedding has shape"):
         gen.generate(ws.talk, np.zeros(3))
 
 
 def test_checkpoint_as_train_writes_it_gives_the_same_take(gen, ws, tmp_path) -> None:
-    from pipeline.generate import Generator, default_config
+    from pipeline.generation.generator import Generator, generate_options
 
     from conftest import save_checkpoint
 
     path = save_checkpoint(tmp_path / "m" / "checkpoint.pt", ws.model, layout="train")
-    other = Generator(cfg=default_config([f"checkpoint={path.parent}"]))  # a folder means its checkpoint.pt
+    other = Generator(None, generate_options([f"checkpoint={path.parent}"]))  # a folder means its checkpoint.pt
     a = other.generate(ws.talk, str(ws.happy), seed=4)[0]
     b = gen.generate(ws.talk, str(ws.happy), seed=4)[0]
     np.testing.assert_array_equal(a.pose, b.pose)

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from pipeline.errors import UserError
-from pipeline.generate import main
+from pipeline.commands.generate import main
 from pipeline.generation.batch import check_inputs, parse_jobs
 from pipeline.motion import bvh as bvh_mod
 
@@ -67,7 +67,7 @@ def test_batch_generates_every_row(ws, tmp_path) -> None:
         assert bvh_mod.read_bvh(out / f"{name}.bvh").n_frames == 180
     # the same row through the single-take API gives the same bytes
     single = tmp_path / "single"
-    main([f"checkpoint={ws.checkpoint}", f"audio={data / 'talk.wav'}", f"style={data / 'sad.bvh'}",
+    main([f"checkpoint={ws.checkpoint}", f"speech={data / 'talk.wav'}", f"style={data / 'sad.bvh'}",
           "temperature=0.5", "seed=7", "frames=10 170", "first_pose=mean", f"out={single / 'SadMean.bvh'}"])
     assert (single / "SadMean.bvh").read_bytes() == (out / "SadMean.bvh").read_bytes()
     np.testing.assert_array_equal(np.load(single / "SadMean.npy"), np.load(out / "SadMean.npy"))

@@ -7,7 +7,7 @@ import pytest
 from conftest import END_SITES, NAMES, OFFSETS, PARENTS
 
 from pipeline.errors import UserError
-from pipeline.generate import Generator, default_config
+from pipeline.generation.generator import Generator, generate_options
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion import rotations as R
 
@@ -26,7 +26,7 @@ def _head_turned_clip(path):
 
 
 def _gen(ws, mode):
-    return Generator(cfg=default_config([f"checkpoint={ws.checkpoint}", f"gaze_target={mode}"]))
+    return Generator(None, generate_options([f"checkpoint={ws.checkpoint}", f"gaze_target={mode}"]))
 
 
 def test_clip_gaze_is_its_median_look_at_point_in_the_first_frames_root_space(gen, ws, tmp_path):

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
 from pipeline.config import compose
-from pipeline.generate import Generator, apply_overrides
+from pipeline.generation.generator import Generator, generate_options
 from pipeline.motion.features import decode
 
 PAPER_KEYS = {
@@ -52,7 +53,7 @@ def test_experiment_paper_sets_the_authors_generation(experiment, expected):
 @pytest.fixture(scope="module")
 def paper_gen(ws):
     """The tiny checkpoint with the paper's generate settings."""
-    return Generator(cfg=apply_overrides(compose(["experiment=paper"]), [f"checkpoint={ws.checkpoint}"]))
+    return Generator(None, generate_options([f"checkpoint={ws.checkpoint}"], "paper"))
 
 
 def test_paper_generation_starts_from_the_example_without_blend_in(paper_gen, gen, ws):
@@ -77,11 +78,13 @@ def test_paper_transitions_switch_at_once(paper_gen, ws):
     np.testing.assert_array_equal(track[60:], np.broadcast_to(sad, (60, len(sad))))      # from 1.0 s on: the second
 
 
-def test_cli_config_takes_experiment_paper(ws):
+def test_cli_options_take_the_paper_generation(ws):
+    from pipeline.commands.generate import options
     from pipeline.errors import UserError
-    from pipeline.generate import default_config
 
-    cfg = default_config(["experiment=paper", f"checkpoint={ws.checkpoint}", "seed=3"])
-    assert (cfg.generate.blend_in_seconds, cfg.generate.gaze_target, cfg.generate.seed) == (0.0, "first_pose", 3)
-    with pytest.raises(UserError, match="experiment=nope"):
-        default_config(["experiment=nope"])
+    g = options(["generate=paper", f"checkpoint={ws.checkpoint}", "seed=3"])
+    assert (g.blend_in_seconds, g.gaze_target, g.seed) == (0.0, "first_pose", 3)
+    assert OmegaConf.to_container(g) == OmegaConf.to_container(compose(["experiment=paper"]).generate) | {
+        "checkpoint": str(ws.checkpoint), "seed": 3}
+    with pytest.raises(UserError, match="nope"):
+        options(["generate=nope"])

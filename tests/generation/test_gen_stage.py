@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 from pipeline.errors import UserError
-from pipeline.generation.stage import central_window, main, plan
+from pipeline.generation.sets import central_window, plan
+from pipeline.stages.generate import main
 from pipeline.motion import bvh as bvh_mod
 
 from conftest import STYLES, write_speech, write_take
@@ -83,7 +84,8 @@ def test_stage_errors(corpus, tmp_path) -> None:
         main(_args(corpus, "heldout")[:-3] + [f"paths.models={tmp_path}", f"paths.outputs={tmp_path / 'o'}"])
     assert not (tmp_path / "o").exists()
     with pytest.raises(UserError, match="no heldout takes of style Nope"):
-        plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "only_style": "Nope"})
+        plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "only_style": "Nope",
+                                                              "other_from": "heldout", "other_fallback": None})
     # without a fallback a style with one held-out take gets only its own example
     jobs = plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "other_from": "heldout"})
     assert [j["audio"]["take"] for j in jobs if j["condition"] == "other"] == ["002_Happy_1", "003_Happy_2"]

@@ -102,7 +102,7 @@ def test_label_table_means_each_styles_windows(ws) -> None:
 def test_labels_cli_builds_the_table_beside_the_checkpoint(ws, tmp_path) -> None:
     import shutil
 
-    from pipeline.generation.labels import main
+    from pipeline.stages.labels import main
 
     feats = tmp_path / "processed" / "features"
     feats.mkdir(parents=True)
@@ -112,10 +112,10 @@ def test_labels_cli_builds_the_table_beside_the_checkpoint(ws, tmp_path) -> None
     clips.to_csv(feats / "clips.csv", index=False)
     (tmp_path / "models" / "all").mkdir(parents=True)
     shutil.copy(ws.checkpoint, tmp_path / "models" / "all" / "checkpoint.pt")
-    main([f"paths.processed={tmp_path / 'processed'}", f"paths.models={tmp_path / 'models'}",
+    main(["variant=all", f"paths.processed={tmp_path / 'processed'}", f"paths.models={tmp_path / 'models'}",
           "generate.label_window=100"])
     table = load_labels(tmp_path / "models" / "all" / "style_labels.npz")
     assert table.labels == ["Happy", "Speech"]
     assert len(table.bank_mu) == 3 * 4  # four train clips of 300 frames, three 100-frame windows each
     with pytest.raises(SystemExit):
-        main([f"paths.processed={tmp_path / 'nowhere'}", f"paths.models={tmp_path / 'models'}"])
+        main(["variant=all", f"paths.processed={tmp_path / 'nowhere'}", f"paths.models={tmp_path / 'models'}"])

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from pipeline import stream, stream_client
-from pipeline.generate import main as generate_main
+from pipeline.commands.generate import main as generate_main
 from pipeline.generation import pose_packets as pk
 from pipeline.motion import bvh as bvh_mod
 
@@ -29,7 +29,7 @@ def _figures(text: str) -> dict[str, float]:
 
 
 def _args(ws, out, *extra):
-    return [f"checkpoint={ws.checkpoint}", f"audio={ws.talk}", f"style={ws.happy}", f"out={out}", "seed=5",
+    return [f"checkpoint={ws.checkpoint}", f"speech={ws.talk}", f"style={ws.happy}", f"out={out}", "seed=5",
             "threads=1", *extra]
 
 
@@ -108,7 +108,7 @@ def test_stream_cli_transition_with_frame_ranges_equals_generate(ws, tmp_path, c
 def test_realtime_feeds_at_playback_speed(ws, tmp_path, capsys):
     audio = write_speech(tmp_path / "one.wav", 1.0, 2)
     t = time.perf_counter()
-    stream.main([f"checkpoint={ws.checkpoint}", f"audio={audio}", f"style={ws.happy}", f"out={tmp_path / 'r.bvh'}",
+    stream.main([f"checkpoint={ws.checkpoint}", f"speech={audio}", f"style={ws.happy}", f"out={tmp_path / 'r.bvh'}",
                  "realtime=true", "chunk_ms=100", "threads=1"])
     assert time.perf_counter() - t >= 0.95  # one second of audio takes a second
     assert _figures(capsys.readouterr().out)["frames"] == 60

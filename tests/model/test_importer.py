@@ -18,11 +18,11 @@ from torch import nn
 
 from pipeline.errors import UserError
 from pipeline.model.generator import GestureGenerator
-from pipeline.generate import main as generate_main
+from pipeline.commands.generate import main as generate_main
 from pipeline.generation.checkpoint import load_checkpoint
 from pipeline.model.importer import (DECODER_KEYS, SPEECH_KEYS, STYLE_KEYS, import_decoder, import_speech_encoder,
                                      import_style_encoder, map_keys, read_checkpoint)
-from pipeline.model.importer import main as importer_main
+from pipeline.commands.importer import main as importer_main
 from pipeline.motion import bvh as bvh_mod
 from pipeline.model.speech_encoder import SpeechEncoder
 from pipeline.model.style_encoder import StyleEncoder
@@ -220,7 +220,7 @@ def test_generate_uses_an_imported_checkpoint_with_the_style_bvhs_offsets(import
              (0.3 * np.clip(np.sin(2 * np.pi * 3 * t), 0, None) * np.sin(2 * np.pi * 180 * t)).astype(np.float32),
              16000, subtype="PCM_16")
     out = tmp_path / "out.bvh"
-    generate_main([f"checkpoint={imported}", f"audio={wav}", f"style={style_bvh}", f"out={out}", "temperature=0"])
+    generate_main([f"checkpoint={imported}", f"speech={wav}", f"style={style_bvh}", f"out={out}", "temperature=0"])
     written = bvh_mod.read_bvh(out)
     example = bvh_mod.read_bvh(style_bvh)
     assert written.n_frames == 120 and written.names == example.names

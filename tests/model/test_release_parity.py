@@ -14,9 +14,8 @@ import torch.nn.functional as F
 from authors_release import v1_stand_ins, write_release, write_zeggs_take
 from scipy.spatial.transform import Rotation
 
-from pipeline.config import compose
-from pipeline.generate import Generator, apply_overrides
-from pipeline.model.importer import main as importer_main
+from pipeline.generation.generator import Generator, generate_options
+from pipeline.commands.importer import main as importer_main
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.features import block_slices, extract
 
@@ -121,8 +120,8 @@ def parity_case(official_dir, tmp_path_factory):
              (0.3 * env * (np.sin(2 * np.pi * 170 * t) + 0.3 * rng.standard_normal(t.size))).astype(np.float32),
              16000, subtype="PCM_16")
     clip = write_zeggs_take(root / "style.bvh", 200, seed=7, yaw=35.0)
-    cfg = apply_overrides(compose(["experiment=paper"]), [f"checkpoint={root / 'imported' / 'checkpoint.pt'}"])
-    return Generator(cfg=cfg), decoder, wav, clip
+    options = generate_options([f"checkpoint={root / 'imported' / 'checkpoint.pt'}"], "paper")
+    return Generator(None, options), decoder, wav, clip
 
 
 def _ours_world(gen, res) -> np.ndarray:

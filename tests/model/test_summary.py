@@ -8,7 +8,7 @@ from pipeline.config import ROOT
 
 
 def test_zeggs_parameter_count_matches_the_release():
-    out = subprocess.run([sys.executable, "-m", "pipeline.summary", "model=zeggs"], cwd=ROOT,
+    out = subprocess.run([sys.executable, "-m", "pipeline.commands.summary", "model=zeggs"], cwd=ROOT,
                          capture_output=True, text=True, check=True).stdout.splitlines()
     counts = dict(line.split() for line in out if not line.startswith(" "))
     assert out[-1].startswith("total_params ")
@@ -21,7 +21,7 @@ def test_zeggs_parameter_count_matches_the_release():
 
 
 def test_bad_override_is_one_line_exit_2():
-    res = subprocess.run([sys.executable, "-m", "pipeline.summary", "model=nonexistent"], cwd=ROOT,
+    res = subprocess.run([sys.executable, "-m", "pipeline.commands.summary", "model=nonexistent"], cwd=ROOT,
                          capture_output=True, text=True)
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1

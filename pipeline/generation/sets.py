@@ -1,4 +1,4 @@
-"""The generate@<set> DVC stages: `python -m pipeline.generation.stage set=heldout|unseen [key=value ...]`.
+"""The evaluation's output sets (the generate@<set> DVC stages, `pipeline/stages/generate.py`).
 
 - heldout: the `all` model; for every held-out take, its audio with (a) its own motion as the style
   example ("own") and (b) another held-out take of the same style ("other"), `stage.seeds` seeds each.
@@ -17,15 +17,14 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from pipeline.cli import entry_point
-from pipeline.config import CONF_DIR, load_params
 from pipeline.errors import UserError
+from pipeline.generation.generator import Generator
 from pipeline.io import atomic_dir
 
 log = logging.getLogger(__name__)
@@ -33,21 +32,6 @@ log = logging.getLogger(__name__)
 # `style` is the style example's BVH (cropped to [style_start, style_stop)); `label` is the audio take's style.
 MANIFEST_COLUMNS = ["file", "take", "label", "audio", "condition", "style", "style_take", "style_split", "style_start",
                     "style_stop", "model", "checkpoint", "seed", "temperature", "first_pose"]
-
-
-def stage_config(overrides: Sequence[str]) -> tuple[str, DictConfig]:
-    """(set name, params.yaml config) with conf/generate/default.yaml beneath `generate` for missing keys."""
-    names = [o.split("=", 1)[1] for o in overrides if o.startswith("set=")]
-    rest = [o for o in overrides if not o.startswith("set=")]
-    if len(names) != 1:
-        raise UserError("say which output set to generate: set=heldout or set=unseen")
-    cfg = load_params(rest)
-    base = OmegaConf.create({"generate": OmegaConf.load(CONF_DIR / "generate" / "default.yaml")})
-    cfg = OmegaConf.merge(base, cfg)
-    sets = cfg.generate.stage.sets
-    if names[0] not in sets:
-        raise UserError(f"unknown set {names[0]!r} (known: {', '.join(sets)})")
-    return names[0], cfg  # type: ignore[return-value]
 
 
 def central_window(n_frames: int, max_frames: int) -> tuple[int, int]:
@@ -70,7 +54,7 @@ def plan(manifest: pd.DataFrame, set_cfg: Mapping[str, Any]) -> list[dict[str, A
     def pool_of(split: str | None) -> pd.DataFrame:
         return takes if split == "any" else takes[takes["split"] == split]
 
-    pool, fallback = pool_of(set_cfg.get("other_from", "heldout")), set_cfg.get("other_fallback")
+    pool, fallback = pool_of(set_cfg["other_from"]), set_cfg["other_fallback"]
     jobs = []
     for row in audio.to_dict("records"):
         jobs.append({"audio": row, "style": row, "condition": "own"})
@@ -79,7 +63,7 @@ def plan(manifest: pd.DataFrame, set_cfg: Mapping[str, Any]) -> list[dict[str, A
             # one held-out take per style (as in ZEGGS): another take of the style from `fallback`
             same = pool_of(fallback)
             same = same[(same["style"] == row["style"]) & (same["take"] != row["take"])]
-            log.info("%s: no other %s take of style %s; using a %s take", row["take"], set_cfg.get("other_from"),
+            log.info("%s: no other %s take of style %s; using a %s take", row["take"], set_cfg["other_from"],
                      row["style"], fallback)
         if same.empty:
             log.warning("%s: no other take of style %s; only its own example is used", row["take"], row["style"])
@@ -93,8 +77,6 @@ def plan(manifest: pd.DataFrame, set_cfg: Mapping[str, Any]) -> list[dict[str, A
 
 def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
     """Generate one output set; returns its manifest."""
-    from pipeline.generate import Generator
-
     g = cfg.generate
     st = g.stage
     set_cfg = OmegaConf.to_container(st.sets[set_name], resolve=True)
@@ -104,7 +86,7 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
         raise UserError("manifest not found (run the ingest stage first)", manifest_path)
     manifest = pd.read_csv(manifest_path)
     checkpoint = Path(cfg.paths.models) / str(set_cfg["model"]) / "checkpoint.pt"
-    gen = Generator(checkpoint, cfg)
+    gen = Generator(checkpoint, g)
     jobs = plan(manifest, set_cfg)
     seeds = int(st.seeds)
     out_dir = Path(cfg.paths.outputs) / set_name
@@ -130,17 +112,3 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
         table.to_csv(tmp / "manifest.csv", index=False)
     log.info("generate@%s: %d takes in %s", set_name, len(table), out_dir)
     return table
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.generation.stage set=heldout|unseen [key=value ...]`."""
-    from pipeline.generate import set_threads
-
-    set_name, cfg = stage_config(sys.argv[1:] if argv is None else argv)
-    set_threads(cfg.generate.threads)
-    run(set_name, cfg)
-
-
-if __name__ == "__main__":
-    main()

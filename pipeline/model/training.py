@@ -16,7 +16,6 @@ import logging
 import os
 import queue
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -29,8 +28,6 @@ import torch.distributed as dist
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from pipeline.cli import entry_point
-from pipeline.config import load_params
 from pipeline.data.splits import takes_table
 from pipeline.data.windows import Batch, FeatureStore, WindowSampler, load_features, select_clips
 from pipeline.errors import UserError
@@ -44,7 +41,7 @@ log = logging.getLogger(__name__)
 # Config keys that may change between a run and its resumption without changing the result's meaning.
 _RESUMABLE_KEYS = ("iters", "resume", "checkpoint_every", "log_every", "progress", "threads", "jobs", "prefetch")
 # Set by train_variants for each child process: the row of its progress bar.
-_BAR_ENV = "PIPELINE_TRAIN_BAR"
+BAR_ENV = "PIPELINE_TRAIN_BAR"
 
 
 # ----------------------------------------------------------------------------- set-up
@@ -345,6 +342,7 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
             save_checkpoint(ckpt_path, {
                 "iteration": iteration, "fingerprint": fingerprint, "world_size": ddp.world, "variant": variant,
                 "model": model.state_dict(), "model_cfg": model_cfg, "skeleton": store.skeleton,
+                "audio": cfg["audio"], "features": cfg["features"],
                 "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                 "rng": [s[0] for s in states], "sampler": [s[1] for s in states],
                 "history": history, "acc": acc})
@@ -354,7 +352,7 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
     t_start = time.perf_counter()
     bar = tqdm(total=iters, initial=start, desc=f"train {variant}", unit="it", file=sys.stderr,
                disable=not (ddp.main and tcfg["progress"]), dynamic_ncols=True,
-               position=int(os.environ.get(_BAR_ENV, "0")))
+               position=int(os.environ.get(BAR_ENV, "0")))
     stopped = None
     with StopFlag() as stop, contextlib.closing(feed):
         for it in range(start, iters):
@@ -374,6 +372,8 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
                 row.update({k: v / acc["n"] for k, v in acc.items() if k != "n"})
                 history.append(row)
                 acc = {"n": 0}
+                if ddp.main:  # `dvc plots show` / `dvc metrics show` follow a long run as it goes
+                    write_progress(out, variant, history, iters)
                 bar.set_postfix(loss=f"{row['loss']:.4f}", kl=f"{row['kl']:.3f}")
             bar.update()
             done = it + 1
@@ -410,6 +410,29 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
     return metrics
 
 
+LOSS_COLUMNS = ["iter", "loss", "lr", "kl", "kl_weight", "std_match", *TERMS]
+
+
+def write_loss_table(path: Path, history: Sequence[Mapping[str, float]]) -> None:
+    """The loss table (plots/loss.csv) of the iterations so far, written atomically."""
+    with atomic_path(path) as tmp:
+        lines = [",".join(LOSS_COLUMNS)] + [",".join(f"{h.get(c, float('nan')):.6g}" for c in LOSS_COLUMNS)
+                                            for h in history]
+        tmp.write_text("\n".join(lines) + "\n")
+
+
+def write_progress(out: Path, variant: str, history: Sequence[Mapping[str, float]], iters: int) -> None:
+    """The loss table and a progress metrics.json, rewritten atomically at every logged row of a run;
+    the finished run replaces metrics.json with its final metrics."""
+    (out / "plots").mkdir(parents=True, exist_ok=True)
+    write_loss_table(out / "plots" / "loss.csv", history)
+    last = history[-1]
+    progress = {"variant": variant, "iterations": iters, "done": int(last["iter"]), "loss": float(last["loss"]),
+                "finished": False}
+    with atomic_path(out / "metrics.json") as tmp:
+        tmp.write_text(json.dumps(progress, indent=1) + "\n")
+
+
 def _finish(cfg: Mapping[str, Any], variant: str, out: Path, model: ZeroEGGS, loss_fn: LossFn, store: FeatureStore,
             exclude: list[str], history: list[dict], device: torch.device, seconds: float, ran: int,
             world: int, extra: Mapping[str, Any]) -> dict[str, Any]:
@@ -439,86 +462,8 @@ def _finish(cfg: Mapping[str, Any], variant: str, out: Path, model: ZeroEGGS, lo
             np.savez(f, **store.stats)
     with atomic_path(out / "takes.csv") as tmp:  # what this model trained on and held out
         takes_table(store.clips, exclude).to_csv(tmp, index=False)
-    columns = ["iter", "loss", "lr", "kl", "kl_weight", "std_match", *TERMS]
-    with atomic_path(out / "plots" / "loss.csv") as tmp:
-        lines = [",".join(columns)] + [",".join(f"{h.get(c, float('nan')):.6g}" for c in columns) for h in history]
-        tmp.write_text("\n".join(lines) + "\n")
+    write_loss_table(out / "plots" / "loss.csv", history)
     with atomic_path(out / "metrics.json") as tmp:
         tmp.write_text(json.dumps(metrics, indent=1) + "\n")
     log.info("%s: %s", variant, ", ".join(f"{k}={v:.4g}" for k, v in metrics.items() if isinstance(v, float)))
     return metrics
-
-
-def split_variant(argv: Sequence[str]) -> tuple[str | None, list[str]]:
-    """Take `variant=NAME` out of the override list."""
-    variant, rest = None, []
-    for arg in argv:
-        if arg.startswith("variant="):
-            variant = arg.split("=", 1)[1]
-        else:
-            rest.append(arg)
-    return variant, rest
-
-
-def train_variants(variants: Sequence[str], overrides: Sequence[str], jobs: int) -> int:
-    """Train each variant in its own process (exactly as `variant=NAME` alone), up to `jobs` at once.
-
-    Each process keeps its own `train.threads`, so on a 2-core CPU two one-thread variants take the time
-    of one. Returns the first non-zero exit status (the others are stopped, checkpointing), else 0.
-    """
-    pending, running, code = list(variants), {}, 0
-    # SIGTERM is passed on, each child checkpoints and exits; Ctrl-C already reaches the children (one process
-    # group), so here it only keeps this process waiting for their checkpoints instead of leaving them orphaned.
-    old = {signal.SIGTERM: signal.signal(signal.SIGTERM, lambda signum, frame: [p.send_signal(signum)
-                                                                               for p in running.values()]),
-           signal.SIGINT: signal.signal(signal.SIGINT, lambda signum, frame: pending.clear())}
-    try:
-        while pending or running:
-            while pending and len(running) < max(1, jobs) and not code:
-                name = pending.pop(0)
-                env = dict(os.environ, **{_BAR_ENV: str(len(running))})
-                running[name] = subprocess.Popen(
-                    [sys.executable, "-m", "pipeline.train", f"variant={name}", *overrides], env=env)
-            time.sleep(0.2)
-            for name, proc in list(running.items()):
-                rc = proc.poll()
-                if rc is None:
-                    continue
-                del running[name]
-                if rc and not code:
-                    code = rc
-                    log.error("training %s failed (exit status %d); stopping the others", name, rc)
-                    pending.clear()
-                    for other in running.values():
-                        other.terminate()
-    finally:
-        for signum, handler in old.items():
-            signal.signal(signum, handler)
-    return code
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.train variant=all[,no_oration] [train.iters=...]`: the DVC `train` stage."""
-    variant, overrides = split_variant(sys.argv[1:] if argv is None else argv)
-    cfg = load_params(overrides)
-    if variant is None:
-        raise UserError("give the variant to train: variant=all or variant=no_oration")
-    if "," in variant:
-        names = [v for v in variant.split(",") if v]
-        unknown = [v for v in names if v not in cfg.train.variants]
-        if unknown:
-            raise UserError(f"unknown variant {unknown[0]!r}; configured: {', '.join(cfg.train.variants)}")
-        code = train_variants(names, overrides, int(cfg.train.jobs))
-        if code:
-            raise SystemExit(code)
-        return
-    try:
-        train(cfg, variant)
-    finally:
-        if dist.is_initialized():
-            dist.destroy_process_group()
-
-
-if __name__ == "__main__":
-    main()

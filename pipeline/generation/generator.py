@@ -3,21 +3,15 @@ labels) -> BVH motion on the model's skeleton, with the WAV and the style embedd
 
 Python API::
 
-    gen = Generator("models/all/checkpoint.pt")
+    gen = Generator("models/all/checkpoint.pt", generate_options())
     [res] = gen.generate("talk.wav", "happy.bvh", temperature=1.0, seed=1)
     res.quats, res.positions     # (T, J, 4), (T, J, 3) local joint transforms, root at the origin facing +z
     gen.write([res], "talk_happy.bvh", "talk.wav")
 
-CLI (key=value overrides of conf/generate/default.yaml; other config groups as `audio.x=...`)::
-
-    python -m pipeline.generate audio=talk.wav style=happy.bvh out=talk_happy.bvh [temperature=1 seed=2
-        samples=3 first_pose=mean frames="250 850" checkpoint=models/all/checkpoint.pt
-        style=[a.bvh,b.bvh] weights=[0.7,0.3] | transitions=[0,10] blend_seconds=2
-        pca.component=0 pca.amount=2]
-    python -m pipeline.generate batch=jobs.csv out_dir=outputs/mine
-    python -m pipeline.generate experiment=paper checkpoint=imported/checkpoint.pt audio=talk.wav style=a.bvh ...
-
-Temperature scales the style posterior's sigma (0 = the mean embedding); sample k uses seed + k.
+The model, its audio features (`audio`) and pose features (`features`) come from the checkpoint, so that a
+model always hears and poses as it was trained; `options` are generation options only (conf/generate/).
+The command is `python -m pipeline.commands.generate`. Temperature scales the style posterior's sigma
+(0 = the mean embedding); sample k uses seed + k.
 """
 from __future__ import annotations
 
@@ -25,18 +19,17 @@ import contextlib
 import logging
 import os
 import shutil
-import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from pipeline import audio as audio_mod
-from pipeline.cli import entry_point
+from pipeline.config import CONF_DIR, compose, plain
 from pipeline.errors import UserError
 from pipeline.generation.checkpoint import load_checkpoint
 from pipeline.generation.blend_in import blend_in
@@ -67,64 +60,30 @@ class Result:
     template: bvh_mod.BVH | None  # the style example whose skeleton (offsets, End Sites) the output uses
 
 
-def default_config(overrides: Sequence[str] = ()) -> DictConfig:
-    """The composed root config (conf/), with `generate` overrides applied (see `apply_overrides`).
-
-    `experiment=NAME` picks a conf/experiment file when composing (`experiment=paper`: the authors' generation).
-    """
-    from pipeline.config import compose
-
-    groups = [o for o in overrides if o.split("=", 1)[0] == "experiment"]
-    rest = [o for o in overrides if o not in groups]
-    try:
-        cfg = compose(groups)
-    except Exception as err:  # hydra's errors for an unknown experiment name
-        raise UserError(f"bad option {', '.join(groups)}: {str(err).splitlines()[0]}") from None
-    return apply_overrides(cfg, rest)
-
-
-def apply_overrides(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:
-    """Apply key=value overrides: keys of the `generate` node bare (`seed=2`), others dotted (`audio.x=1`)."""
-    cfg = cfg.copy()
-    dotlist = []
-    for item in overrides:
-        if "=" not in item:
-            raise UserError(f"arguments must look like key=value, got {item!r}")
-        key, value = item.split("=", 1)
-        head = key.split(".")[0]
-        # `audio=x.wav` is generate.audio, `audio.sample_rate=8000` the audio config group
-        nested = "." in key and not isinstance(cfg.generate.get(head), DictConfig)
-        if head in cfg.generate and not nested:
-            key = f"generate.{key}"
-        elif head not in cfg:
-            raise UserError(f"unknown option {key!r} (see conf/generate/default.yaml)")
-        dotlist.append(f"{key}={value}")
-    try:
-        merged = OmegaConf.merge(cfg, OmegaConf.from_dotlist(dotlist))
-    except Exception as err:  # omegaconf grammar errors
-        raise UserError(f"bad option: {str(err).splitlines()[0]}") from None
-    return merged  # type: ignore[return-value]
-
-
-def _plain(value: Any) -> Any:
-    """OmegaConf containers -> plain Python (lists, dicts)."""
-    return OmegaConf.to_container(value, resolve=True) if isinstance(value, (DictConfig, ListConfig)) else value
+def generate_options(overrides: Sequence[str] = (), preset: str = "default") -> DictConfig:
+    """Generation options: conf/generate/<preset>.yaml composed with Hydra overrides (`seed=2`, `+x=1`)."""
+    # conf/generate/ as the search path: its files are then primary configs, their keys at the top
+    return compose(overrides, config_name=preset, config_dir=CONF_DIR / "generate")
 
 
 def _as_list(value: Any) -> list:
-    value = _plain(value)
+    value = plain(value)
     if value is None:
         return []
     return list(value) if isinstance(value, (list, tuple)) else [value]
 
 
 class Generator:
-    """A loaded model plus the configuration of generation (audio features, style examples, output)."""
+    """A loaded model, the audio and pose feature settings it was trained with, and the generation options.
 
-    def __init__(self, checkpoint: str | Path | None = None, cfg: DictConfig | None = None) -> None:
-        self.cfg = cfg if cfg is not None else default_config()
-        g = self.cfg.generate
+    `self.cfg` holds `generate` (the options), `audio` and `features` (the checkpoint's).
+    """
+
+    def __init__(self, checkpoint: str | Path | None, options: DictConfig | Mapping[str, Any]) -> None:
+        # unresolved: the options of the generate stage (`stage`) refer to `data`, which a command has not
+        g = OmegaConf.create(OmegaConf.to_container(options) if isinstance(options, DictConfig) else dict(options))
         loaded = load_checkpoint(checkpoint if checkpoint is not None else g.checkpoint, g.device)
+        self.cfg = OmegaConf.create({"generate": g, "audio": loaded.audio, "features": loaded.features})
         self.checkpoint = loaded.path
         self.model, self.skeleton = loaded.model, loaded.skeleton
         self.fps = 1.0 / self.model.dt
@@ -309,7 +268,7 @@ class Generator:
         items = style if isinstance(style, (list, tuple)) else [style]
         if not items or any(i is None for i in items):
             raise UserError("no style given (style=clip.bvh, an embedding .npy or a label)")
-        ranges = _plain(g.frames if frames is None else frames)
+        ranges = plain(g.frames if frames is None else frames)
         if isinstance(ranges, (list, tuple)) and ranges and isinstance(ranges[0], (list, tuple, str, type(None))):
             if len(ranges) != len(items):
                 raise UserError(f"{len(ranges)} frame ranges for {len(items)} styles")
@@ -322,8 +281,8 @@ class Generator:
         gaze = self.gaze_target(clip_gaze)
         comp = g.pca.component if pca_component is None else pca_component
         pca = self.pca(g.pca.bank if pca_bank is None else pca_bank) if comp is not None else None
-        tracks = [self.style_track(posteriors, n_frames, temperature, seed + k, _plain(weights if weights is not None
-                                   else g.weights), _plain(transitions if transitions is not None else g.transitions),
+        tracks = [self.style_track(posteriors, n_frames, temperature, seed + k, plain(weights if weights is not None
+                                   else g.weights), plain(transitions if transitions is not None else g.transitions),
                                    float(g.blend_seconds if blend_seconds is None else blend_seconds), pca, comp,
                                    float(g.pca.amount if pca_amount is None else pca_amount))
                   for k in range(samples)]
@@ -405,23 +364,6 @@ def write_wav_copy(audio: str | Path, target: Path) -> None:
     sf.write(str(target), samples, sr, subtype="PCM_16", format="WAV")
 
 
-def generate_from_config(cfg: DictConfig) -> list[Path]:
-    """The CLI's single-take mode: everything from `cfg.generate`."""
-    g = cfg.generate
-    if g.audio is None:
-        raise UserError("no audio given (audio=speech.wav)")
-    if g.out is None:
-        raise UserError("no output given (out=result.bvh)")
-    if g.style is None:
-        raise UserError("no style given (style=clip.bvh, an embedding .npy or a label)")
-    gen = Generator(cfg=cfg)
-    results = gen.generate(g.audio, _as_list(g.style), frames=_plain(g.frames))
-    paths = gen.write(results, g.out, g.audio)
-    for p in paths:
-        log.info("wrote %s", p)
-    return paths
-
-
 def set_threads(threads: int | None) -> None:
     """Set torch's intra-op threads and flush denormals (entry points only: both are process-wide).
 
@@ -432,20 +374,3 @@ def set_threads(threads: int | None) -> None:
         if int(threads) < 1:
             raise UserError(f"threads must be at least 1, got {threads}")
         torch.set_num_threads(int(threads))
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.generate key=value ...` (see the module docstring)."""
-    cfg = default_config(sys.argv[1:] if argv is None else argv)
-    set_threads(cfg.generate.threads)
-    if cfg.generate.batch is not None:
-        from pipeline.generation.batch import run_batch
-
-        run_batch(cfg)
-    else:
-        generate_from_config(cfg)
-
-
-if __name__ == "__main__":
-    main()

@@ -1,7 +1,8 @@
-"""The `evaluate` stage: objective metrics of the generated output sets, style following, the unseen style,
+"""The evaluation suite that the `evaluate` stage runs (`pipeline/stages/evaluate.py`): objective metrics of
+the generated output sets, style following, the unseen style,
 the paper's figures and rendered previews.
 
-`python -m pipeline.evaluate [key=value ...]` reads params.yaml and writes, under `paths.reports`:
+`run(cfg)` writes, under `paths.reports`:
 - `metrics.json` (for `dvc metrics show`), per output set (`heldout`, `unseen`):
   fd_raw, fd_kinetic, hellinger_speed, hellinger_accel, each with `_gt`: the same distance from the other
   real takes of the same styles (what real motion not made for this audio scores);
@@ -27,7 +28,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import sys
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -35,16 +35,17 @@ import numpy as np
 import pandas as pd
 
 from pipeline import metrics as M
-from pipeline.cli import entry_point
-from pipeline.config import load_params
 from pipeline.errors import UserError
 from pipeline.evaluation import figures as F
 from pipeline.evaluation import real_speech as RS
 from pipeline.evaluation import scores as S
 from pipeline.evaluation import style_following as SF
-from pipeline.evaluation.data import (Motion, MotionCache, check_first_pose, generated_motion, gt_motion,
-                                      load_take_parameters, read_gt_table, read_output_manifest, style_example)
+from pipeline.evaluation.context import Context
+from pipeline.evaluation.data import (Motion, check_first_pose, generated_motion, read_output_manifest, style_example)
+from pipeline.evaluation.model_figures import model_figures as default_model_figures
+from pipeline.generation.generator import Generator
 from pipeline.io import atomic_dir, atomic_path
+from pipeline.render import render as render_clips
 
 log = logging.getLogger(__name__)
 
@@ -77,46 +78,6 @@ def _undefined(d: Mapping[str, Any], prefix: str = "") -> list[str]:
         elif isinstance(v, float) and not math.isfinite(v):
             out.append(prefix + k)
     return out
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Context shared by the sets
-# ----------------------------------------------------------------------------------------------------------
-
-class Context:
-    """Config, ground truth and caches shared by every part of the stage."""
-
-    def __init__(self, cfg: Mapping[str, Any]) -> None:
-        self.cfg = cfg
-        self.ecfg = cfg["evaluate"]
-        paths = cfg["paths"]
-        self.processed = Path(paths["processed"])
-        self.outputs = Path(paths["outputs"])
-        self.models = Path(paths["models"])
-        self.fps = float(cfg["data"]["fps"])
-        self.unseen_style = str(cfg["data"]["unseen_style"])
-        self.gt = read_gt_table(self.processed / "manifest.csv")
-        self.style_of = dict(zip(self.gt["take"], self.gt["style"]))
-        stats_path = self.processed / "features" / "stats.npz"
-        if not stats_path.exists():
-            raise UserError("normalisation statistics not found (run the features stage first)", stats_path)
-        with np.load(stats_path) as st:
-            self.mean, self.std = st["anim_output_mean"].astype(np.float64), st["anim_output_std"].astype(np.float64)
-        self.cache = MotionCache(self.fps, cfg["features"])
-        self.onsets = S.Onsets(int(cfg["audio"]["sample_rate"]), self.fps, float(self.ecfg["beat"]["onset_hop_s"]))
-        self.params = load_take_parameters(Path(cfg["data"]["raw_dir"]) / "style_params.json", self.gt)
-
-    def gt_clip(self, take: str) -> Motion:
-        """Ground truth of one corpus take."""
-        row = self.gt.loc[self.gt["take"] == take]
-        if row.empty:
-            raise UserError(f"take {take!r} is not in the data manifest", self.processed / "manifest.csv")
-        return gt_motion(self.cache, row.iloc[0].to_dict())
-
-    def gt_clips(self, split: str | None = None) -> list[Motion]:
-        """Ground truth of every take (of one split)."""
-        rows = self.gt if split is None else self.gt.loc[self.gt["split"] == split]
-        return [gt_motion(self.cache, r) for r in rows.to_dict("records")]
 
 
 def _group_key(m: Motion) -> tuple:
@@ -285,16 +246,12 @@ def heldout_shifted(ctx: Context, gen: Sequence[Motion]) -> tuple[dict[str, Any]
 
 def real_speech(ctx: Context) -> tuple[dict[str, Any], dict[str, Any], list[dict[str, Any]]]:
     """Generate for the shipped human recordings and score them; also the voice's distance to them."""
-    from omegaconf import OmegaConf
-
-    from pipeline.generate import Generator
-
     rcfg = ctx.ecfg["real_speech"]
     folder = Path(str(rcfg["clips_dir"]))
     clips = RS.list_clips(folder)
     examples = RS.style_examples(ctx.gt, list(rcfg["styles"]), str(rcfg["split"]), ctx.processed / "manifest.csv")
     variant = str(ctx.cfg["generate"]["stage"]["sets"][ctx.ecfg["heldout_set"]]["model"])
-    gen = Generator(ctx.models / variant / "checkpoint.pt", cfg=OmegaConf.create(dict(ctx.cfg)))
+    gen = Generator(ctx.models / variant / "checkpoint.pt", ctx.cfg["generate"])
     rows, feats = RS.generate_scores(gen, clips, examples, ctx.onsets, rcfg, ctx.ecfg["beat"],
                                      int(ctx.cfg["generate"]["stage"]["style_max_frames"]))
     metrics, per_clip = RS.summary(rows)
@@ -353,8 +310,7 @@ def training_figures(ctx: Context, fig_dir: Path, dpi: int) -> int:
 def previews(ctx: Context, name: str, extra: Mapping[str, Any], out_dir: Path, count: int, seconds: float,
              render: Callable[..., Path] | None = None) -> list[Path]:
     """Render `count` clips of a set side by side: ground truth | generated | mismatched ground truth."""
-    if render is None:
-        from pipeline.render import render
+    render = render_clips if render is None else render
     # audio take -> the motion of another take of its style (played with this audio)
     pairs = {d.take: m for m, d in S.mismatched_pairs(ctx.gt_clips(), ctx.gt_clips())}
     done, seen = [], set()
@@ -409,9 +365,7 @@ def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
             F.matched_vs_shifted(beat_rows, fig_dir / "beat_align_matched_vs_shifted.png", dpi)
             F.write_csv(plot_dir / "beat_align_matched_vs_shifted.csv",
                         [{"set": k, **r} for k, rows in beat_rows.items() for r in rows])
-        if model_figures is None:
-            from pipeline.evaluation.model_figures import model_figures
-        model_figures(ctx, fig_dir, plot_dir)
+        (model_figures or default_model_figures)(ctx, fig_dir, plot_dir)
         pcfg = ctx.ecfg["previews"]
         for name in ctx.ecfg["sets"]:
             previews(ctx, name, extras[name], prev_dir, int(pcfg.get(name, 0)), float(pcfg["seconds"]), render)
@@ -420,28 +374,3 @@ def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
             tmp.write_text(text)
     log.info("wrote %s", reports / "metrics.json")
     return results
-
-
-@entry_point
-def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.evaluate [key=value ...]`: the DVC `evaluate` stage."""
-    from omegaconf import OmegaConf
-
-    cfg = load_params(sys.argv[1:] if argv is None else argv)
-    run(OmegaConf.to_container(with_defaults(cfg), resolve=True))
-
-
-def with_defaults(cfg: Any) -> Any:
-    """params.yaml with conf/evaluate and conf/generate defaults beneath the keys it lacks (the model figures
-    generate through the generate stage's configuration)."""
-    from omegaconf import OmegaConf
-
-    from pipeline.config import CONF_DIR
-
-    base = OmegaConf.create({"generate": OmegaConf.load(CONF_DIR / "generate" / "default.yaml"),
-                             "evaluate": OmegaConf.load(CONF_DIR / "evaluate" / "default.yaml")})
-    return OmegaConf.merge(base, cfg)
-
-
-if __name__ == "__main__":
-    main()
