@@ -281,7 +281,7 @@ def foot_joints(names: Sequence[str], parents: Sequence[int] | None = None) -> n
 # Hellinger distance between histograms
 # ----------------------------------------------------------------------------------------------------------
 
-def shared_edges(a: np.ndarray, b: np.ndarray, n_bins: int = 50, upper_percentile: float = 100.0) -> np.ndarray:
+def shared_edges(a: np.ndarray, b: np.ndarray, n_bins: int, upper_percentile: float) -> np.ndarray:
     """Bin edges (n_bins + 1,) from both samples' minimum to the larger of their `upper_percentile`-th
     percentiles (100: their maximum)."""
     lo = min(np.min(a), np.min(b))
@@ -300,7 +300,7 @@ def hellinger(p: np.ndarray, q: np.ndarray) -> float:
     return float(min(1.0, np.linalg.norm(np.sqrt(p) - np.sqrt(q)) / np.sqrt(2.0)))
 
 
-def hellinger_samples(a: np.ndarray, b: np.ndarray, n_bins: int = 50, upper_percentile: float = 100.0) -> float:
+def hellinger_samples(a: np.ndarray, b: np.ndarray, n_bins: int, upper_percentile: float) -> float:
     """Hellinger distance between the histograms of two samples on shared bins.
 
     Below 100, `upper_percentile` ends the bins at that percentile and counts larger values in the last bin:
@@ -314,15 +314,15 @@ def hellinger_samples(a: np.ndarray, b: np.ndarray, n_bins: int = 50, upper_perc
 
 
 def hellinger_by_part(generated: np.ndarray, reference: np.ndarray, parts: Mapping[str, np.ndarray],
-                      n_bins: int = 50, upper_percentile: float = 100.0) -> dict[str, float]:
+                      n_bins: int, upper_percentile: float) -> dict[str, float]:
     """Hellinger distance per body part between per-joint values (F1, J) and (F2, J), pooled over the part's joints."""
     return {p: hellinger_samples(generated[:, idx], reference[:, idx], n_bins, upper_percentile)
             for p, idx in parts.items()}
 
 
 def hellinger_motion(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], names: Sequence[str],
-                     dt: float, parents: Sequence[int] | None = None, n_bins: int = 50,
-                     upper_percentile: float = 100.0) -> dict[str, dict[str, float]]:
+                     dt: float, parents: Sequence[int] | None, n_bins: int,
+                     upper_percentile: float) -> dict[str, dict[str, float]]:
     """Hellinger distances of joint speed and acceleration histograms per body part, clips (F, J, 3) pooled."""
     parts = body_parts(names, parents)
     out = {}

@@ -189,9 +189,10 @@ def test_hellinger_known_values() -> None:
 def test_hellinger_samples_shared_bins() -> None:
     rng = np.random.default_rng(6)
     a = rng.uniform(0, 1, 5000)
-    assert M.hellinger_samples(a, a) == pytest.approx(0.0, abs=1e-12)
-    assert M.hellinger_samples(a, a + 2.0, n_bins=30) == pytest.approx(1.0)  # disjoint supports
-    assert M.hellinger_samples(np.full(10, 3.0), np.full(10, 3.0)) == pytest.approx(0.0, abs=1e-12)
+    assert M.hellinger_samples(a, a, n_bins=50, upper_percentile=100.0) == pytest.approx(0.0, abs=1e-12)
+    assert M.hellinger_samples(a, a + 2.0, n_bins=30, upper_percentile=100.0) == pytest.approx(1.0)  # disjoint supports
+    same = np.full(10, 3.0)
+    assert M.hellinger_samples(same, same, n_bins=50, upper_percentile=100.0) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_hellinger_bins_ending_at_a_percentile_survive_one_outlier() -> None:
@@ -200,7 +201,8 @@ def test_hellinger_bins_ending_at_a_percentile_survive_one_outlier() -> None:
     clean = M.hellinger_samples(a, b, n_bins=50, upper_percentile=99.5)
     assert 0.6 < clean < 0.8
     popped = np.append(a, 1.0e4)  # one frame of a pop
-    assert M.hellinger_samples(popped, b, n_bins=50) < 0.2  # bins up to the maximum: nearly all in bin 0
+    # bins up to the maximum: nearly all in bin 0
+    assert M.hellinger_samples(popped, b, n_bins=50, upper_percentile=100.0) < 0.2
     assert M.hellinger_samples(popped, b, n_bins=50, upper_percentile=99.5) == pytest.approx(clean, abs=0.01)
     # values above the last edge count in the last bin: 0.4% of b moved far out still shows
     far = b.copy()
@@ -214,7 +216,7 @@ def test_hellinger_by_part() -> None:
     gen = ref.copy()
     gen[:, 2:] += 5.0  # only the "legs" joints differ
     parts = {"arms": np.array([0, 1]), "legs": np.array([2, 3])}
-    d = M.hellinger_by_part(gen, ref, parts, n_bins=20)
+    d = M.hellinger_by_part(gen, ref, parts, n_bins=20, upper_percentile=100.0)
     assert d["arms"] == pytest.approx(0.0, abs=1e-12) and d["legs"] == pytest.approx(1.0)
 
 
@@ -327,14 +329,14 @@ def test_pca_fit_pooled_blocks_equal_one_block() -> None:
 def test_hellinger_motion_per_part() -> None:
     rng = np.random.default_rng(11)
     clips = [rng.normal(size=(200, len(ZEGGS_LIKE), 3)).cumsum(axis=0) for _ in range(2)]
-    same = M.hellinger_motion(clips, clips, ZEGGS_LIKE, DT, n_bins=20)
+    same = M.hellinger_motion(clips, clips, ZEGGS_LIKE, DT, None, n_bins=20, upper_percentile=100.0)
     assert set(same) == {"speed", "accel"} and set(same["speed"]) == set(M.BODY_PARTS)
     assert all(v == pytest.approx(0.0, abs=1e-12) for d in same.values() for v in d.values())
     legs = M.body_parts(ZEGGS_LIKE)["legs"]
     fast = [c.copy() for c in clips]
     for c in fast:
         c[:, legs] *= 50.0  # legs move 50 times faster: their histograms no longer overlap
-    d = M.hellinger_motion(fast, clips, ZEGGS_LIKE, DT, n_bins=20)
+    d = M.hellinger_motion(fast, clips, ZEGGS_LIKE, DT, None, n_bins=20, upper_percentile=100.0)
     assert d["speed"]["legs"] > 0.9 and d["accel"]["legs"] > 0.9
     assert d["speed"]["arms"] == pytest.approx(0.0, abs=1e-12)
 

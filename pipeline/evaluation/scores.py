@@ -65,7 +65,7 @@ def fd_kinetic(gen: Sequence[Motion], ref: Sequence[Motion], segment: int) -> fl
 
 
 def hellinger(gen: Sequence[Motion], ref: Sequence[Motion], fn: Callable[[np.ndarray, float], np.ndarray],
-              bins: int, upper_percentile: float = 100.0) -> dict[str, float]:
+              bins: int, upper_percentile: float) -> dict[str, float]:
     """Hellinger distance per body part between per-joint speed or acceleration histograms."""
     first = ref[0]
     parts = M.body_parts(first.names, first.parents)

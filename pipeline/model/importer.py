@@ -6,7 +6,7 @@ the restricted unpickler then only creates stand-ins and hands them their saved 
 code of the authors, nor any other callable, ever runs. From the stand-ins' `_parameters`/`_buffers`/
 `_modules` we rebuild the state dict in the authors' key layout, then rename the keys to ours.
 
-`python -m pipeline.model.importer release=DIR out=DIR` converts a whole release folder (pipeline.model.release).
+`python -m pipeline.commands.importer release=DIR out=DIR` converts a whole release folder (pipeline.model.release).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The authors' released model folder -> one of our checkpoints (`python -m pipeline.model.importer`).
+"""The authors' released model folder -> one of our checkpoints (`python -m pipeline.commands.importer`).
 
 A release (DESIGN.md section 3) holds `saved_models/{speech_encoder,decoder,style_encoder}.pt` (whole pickled
 modules, read by `pipeline.model.importer` without running any pickled code), `options.json` (layer sizes)

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 from conftest import R_DIR, assert_abs, assert_rel, read_reference
 
-from analysis.__main__ import main
+from pipeline.commands.analysis import main
 
 EXPECTED = {
     "descriptives.csv": ["study", "dataset", "system", "style", "n", "mean", "sd", "median"],
@@ -20,7 +20,7 @@ EXPECTED = {
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory):
     out = tmp_path_factory.mktemp("stats") / "new" / "dir"
-    main([str(R_DIR / "two_factor_incomplete" / "ratings.csv"), "--out", str(out)])
+    main([f"ratings={R_DIR / 'two_factor_incomplete' / 'ratings.csv'}", f"out={out}"])
     return out
 
 
@@ -73,8 +73,8 @@ def test_table_markdown_layout(outputs):
 
 def test_options_switch_adjust_and_correction(tmp_path):
     out = tmp_path / "o"
-    main([str(R_DIR / "labels_two_level" / "ratings.csv"), "--out", str(out), "--adjust", "holm",
-          "--correction", "always"])
+    main([f"ratings={R_DIR / 'labels_two_level' / 'ratings.csv'}", f"out={out}", "analysis.p_adjust=holm",
+          "analysis.sphericity_correction=always"])
     p = _csv(out, "posthoc.csv")
     ref = read_reference("labels_two_level", "emmeans.csv")
     ref = ref[ref["adjust"] == "holm"]

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from conftest import R_DIR, assert_abs, assert_rel, read_reference
 
-from analysis.__main__ import main
+from pipeline.commands.analysis import main
 
 DESIGN = "incomplete_study"
 
@@ -16,7 +16,7 @@ DESIGN = "incomplete_study"
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     folder = tmp_path_factory.mktemp("incomplete")
-    main([str(R_DIR / DESIGN / "ratings.csv"), "--out", str(folder)])
+    main([f"ratings={R_DIR / DESIGN / 'ratings.csv'}", f"out={folder}"])
     return folder
 
 

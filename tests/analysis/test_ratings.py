@@ -74,8 +74,8 @@ def test_cli_bad_file_exits_2_with_one_line_and_writes_nothing(tmp_path):
     path = _design(tmp_path, _complete())
     path.write_text(path.read_text().replace(",,0\n", ",,x\n", 1))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "analysis", str(path), "--out", str(out)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-m", "pipeline.commands.analysis", f"ratings={path}", f"out={out}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "not a finite number" in proc.stderr
     assert not out.exists()
@@ -83,7 +83,7 @@ def test_cli_bad_file_exits_2_with_one_line_and_writes_nothing(tmp_path):
 
 def test_package_imports_no_torch_and_only_the_stdlib_plumbing_of_pipeline():
     plumbing = "('pipeline', 'pipeline.errors', 'pipeline.io', 'pipeline.cli')"
-    code = ("import sys, analysis.__main__, analysis.simulate, analysis.report, analysis.plots; "
+    code = ("import sys, analysis.write, analysis.simulate, analysis.report, analysis.plots; "
             "bad = [m for m in sys.modules if m.split('.')[0] == 'torch' "
             f"or (m.split('.')[0] == 'pipeline' and m not in {plumbing})]; "
             "assert not bad, bad")
