@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -54,6 +55,13 @@ def _clone(dest: Path) -> Path:
     return dest
 
 
+def _select(params: dict, key: str):
+    node = params
+    for part in key.split("."):
+        node = node[part]
+    return node
+
+
 def _stage_outputs(repo: Path) -> dict[str, list[str]]:
     """Every stage's declared output paths (outs, metrics, plots), foreach stages expanded as DVC names them."""
     out = subprocess.run([sys.executable, "-m", "dvc", "stage", "list", "--name-only"], cwd=repo, env=_env(),
@@ -75,7 +83,7 @@ def _stage_outputs(repo: Path) -> dict[str, list[str]]:
                 if isinstance(value, dict):
                     for k, v in value.items():
                         p = p.replace(f"${{item.{k}}}", str(v))
-                p = p.replace("${data.raw_dir}", params["data"]["raw_dir"])
+                p = re.sub(r"\$\{([a-z_.]+)\}", lambda m: str(_select(params, m.group(1))), p)
                 paths.append(p)
         lock_paths[name] = paths
     return lock_paths

@@ -1,0 +1,1 @@
+"""Data: the synthetic corpus, the release archive, ingest, feature extraction, training windows and splits."""

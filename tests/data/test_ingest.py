@@ -72,7 +72,7 @@ def _build(clean: Path, info: Path, **kw) -> pd.DataFrame:
 
 def _cfg(clean: Path, info: Path, processed: Path, **data) -> dict:
     return {"data": {"raw_dir": str(clean), "info_csv": str(info), "fps": FPS, "styles": STYLES,
-                     "max_audio_shortfall_s": 0.5, "max_offset_diff_cm": 1e-3} | data,
+                     "max_audio_shortfall_s": 0.5, "max_offset_diff_cm": 1e-3, "heldout_takes": None} | data,
             "paths": {"processed": str(processed)}}
 
 
