@@ -37,7 +37,7 @@ def main() -> None:
     manifest = work / plain["paths"]["processed"] / "manifest.csv"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     if not manifest.exists():
-        for module in ("pipeline.data.synthetic", "pipeline.data.ingest"):
+        for module in ("pipeline.stages.synthesize", "pipeline.stages.ingest"):
             subprocess.run([sys.executable, "-m", module], cwd=work, check=True, env=env)
 
     times, frames = [], 0

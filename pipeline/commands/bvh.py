@@ -12,7 +12,7 @@ import sys
 from typing import Sequence
 
 from pipeline.cli import entry_point
-from pipeline.config import compose
+from pipeline.config import CONF_DIR, compose
 from pipeline.errors import UserError
 from pipeline.motion.bvh import read_bvh, resample, write_bvh
 
@@ -22,7 +22,7 @@ log = logging.getLogger(__name__)
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
     """Convert `input=` into `output=`."""
-    c = compose(sys.argv[1:] if argv is None else argv, config_name="bvh/default")
+    c = compose(sys.argv[1:] if argv is None else argv, config_name="default", config_dir=CONF_DIR / "bvh")
     if not c.input or not c.output:
         raise UserError("give the files: input=IN.bvh output=OUT.bvh")
     fps = None if c.fps is None else float(c.fps)

@@ -11,7 +11,7 @@ import sys
 from typing import Sequence
 
 from pipeline.cli import entry_point
-from pipeline.config import compose, plain
+from pipeline.config import CONF_DIR, compose, plain
 from pipeline.errors import UserError
 from pipeline.render import render
 
@@ -21,7 +21,7 @@ log = logging.getLogger(__name__)
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
     """Render the clips of `clips=` to `out=`."""
-    c = plain(compose(sys.argv[1:] if argv is None else argv, config_name="render/default"))
+    c = plain(compose(sys.argv[1:] if argv is None else argv, config_name="default", config_dir=CONF_DIR / "render"))
     clips = c["clips"] if isinstance(c["clips"], list) else [c["clips"]] if c["clips"] else []
     if not clips or not c["out"]:
         raise UserError("give the clips and the video: clips=[a.bvh,b.bvh] out=video.mp4")

@@ -9,6 +9,7 @@ import yaml
 
 from conftest import paper_options
 
+from analysis.options import Options
 from analysis.ratings import load_runs
 from analysis.report import descriptives
 from analysis.simulate import calibrate, rating_moments, simulate
@@ -31,7 +32,7 @@ def simulated(tmp_path_factory):
 def test_options_hold_no_defaults_of_their_own():
     """conf/stats/paper.yaml is the one source of the analysis options."""
     with pytest.raises(TypeError):
-        paper_options()
+        Options()
     opts = paper_options()
     for key, value in CONF["analysis"].items():
         got = getattr(opts, key)

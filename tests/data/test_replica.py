@@ -115,14 +115,14 @@ def test_data_stages_leave_the_users_folder_byte_identical(zipped: Path, tmp_pat
     before = _checksums(raw)
     # the fast variant stops after ingest (the features stage, like every later one, only reads the takes; the
     # slow variant and tests/test_realdata_e2e.py run it and the rest of the pipeline)
-    stages = ["pipeline.data.split_zip", "pipeline.data.ingest"] if data == "zeggs" else [
-        "pipeline.data.ingest", "pipeline.data.featurize"]
+    stages = ["pipeline.stages.extract", "pipeline.stages.ingest"] if data == "zeggs" else [
+        "pipeline.stages.ingest", "pipeline.stages.features"]
     for module in stages:
         _stage(module, tmp_path)
     assert _checksums(raw) == before
     manifest = pd.read_csv(tmp_path / "data" / "processed" / "manifest.csv")
     assert len(manifest) == 67 and set(manifest["mirror"]) == {"release"}
-    if "pipeline.data.featurize" not in stages:
+    if "pipeline.stages.features" not in stages:
         return
     clips = pd.read_csv(tmp_path / "data" / "processed" / "features" / "clips.csv")
     speeds = {1.0, *compose([f"data={data}"]).features.speed_ratios}

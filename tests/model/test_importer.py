@@ -279,7 +279,7 @@ def test_the_release_folder_is_never_written(release, capsys):
 
 def test_bad_importer_arguments(tmp_path, capsys):
     assert "usage" in _one_line_error(capsys, [f"release={tmp_path}"])
-    assert "usage" in _one_line_error(capsys, [f"release={tmp_path}", "out=x", "model=zeggs"])
+    assert "bogus" in _one_line_error(capsys, [f"release={tmp_path}", "out=x", "bogus=1"])  # Hydra's grammar
     assert "not found" in _one_line_error(capsys, [f"release={tmp_path / 'nope'}", f"out={tmp_path / 'o'}"])
     (tmp_path / "file").write_text("x")
     assert "must be a folder" in _one_line_error(capsys, [f"release={tmp_path}", f"out={tmp_path / 'file'}"])
