@@ -230,12 +230,10 @@ def _ratings_seeds() -> tuple[bytes, ...]:
 
 def read_ratings_case(path: Path) -> None:
     """`python -m analysis`: load and validate the runs, then the whole analysis."""
-    from analysis.options import options_from_mapping
     from analysis.ratings import load_runs
     from analysis.report import analyse
-    from pipeline.config import compose
 
-    options = options_from_mapping(compose().stats.analysis)
+    options = _analysis_options()
     runs = load_runs(path, options)
     for run in runs:
         _require(run.cells.shape == (len(run.participants), len(run.systems), len(run.styles)), "cells shape")
@@ -253,6 +251,24 @@ CKPT_MODEL = {"speech": {"hidden_dim": 8, "output_dim": 8, "kernel_size": 3, "dr
 
 
 @functools.cache
+def _settings() -> dict:
+    from omegaconf import OmegaConf
+
+    from pipeline.config import compose
+
+    root = compose()
+    return {"audio": OmegaConf.to_container(root.audio), "features": OmegaConf.to_container(root.features)}
+
+
+@functools.cache
+def _analysis_options():
+    from analysis.options import options_from_mapping
+    from pipeline.config import compose
+
+    return options_from_mapping(compose().stats.analysis)
+
+
+@functools.cache
 def _checkpoint_seeds() -> tuple[bytes, ...]:
     import torch
 
@@ -264,8 +280,9 @@ def _checkpoint_seeds() -> tuple[bytes, ...]:
     skeleton = {"names": list(STYLE_NAMES), "parents": list(STYLE_PARENTS),
                 "offsets": [list(map(float, o)) for o in STYLE_OFFSETS]}
     buf = io.BytesIO()
+    settings = _settings()  # the audio and feature settings training stores with a model
     torch.save({"model": model.state_dict(), "skeleton": skeleton, "iteration": 0,
-                "model_cfg": {**CKPT_MODEL, "n_joints": J, "audio_dim": 81, "dt": 1.0 / 60.0}}, buf)
+                "model_cfg": {**CKPT_MODEL, "n_joints": J, "audio_dim": 81, "dt": 1.0 / 60.0}, **settings}, buf)
     return (buf.getvalue(),)
 
 
@@ -344,8 +361,10 @@ def read_overrides_case(path: Path) -> None:
     from pipeline.generation.generator import generate_options
 
     args = path.read_bytes().decode("utf-8", errors="surrogateescape").splitlines()
-    _require(isinstance(full_config(args), DictConfig), "not a config")
-    generate_options([a for a in args if a.split("=", 1)[0].split(".")[0] in ("seed", "speech", "style")])
+    options = set(generate_options())  # the generate command's keys; the rest are a stage's params.yaml keys
+    mine = [a for a in args if a.lstrip("+~").split("=", 1)[0].split(".")[0] in options]
+    _require(isinstance(full_config([a for a in args if a not in mine]), DictConfig), "not a config")
+    _require(isinstance(generate_options(mine), DictConfig), "not generation options")
 
 
 def read_hydra_case(path: Path) -> None:
