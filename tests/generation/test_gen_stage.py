@@ -87,7 +87,8 @@ def test_stage_errors(corpus, tmp_path) -> None:
         plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "only_style": "Nope",
                                                               "other_from": "heldout", "other_fallback": None})
     # without a fallback a style with one held-out take gets only its own example
-    jobs = plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "other_from": "heldout"})
+    jobs = plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "other_from": "heldout",
+                                                                     "other_fallback": None})
     assert [j["audio"]["take"] for j in jobs if j["condition"] == "other"] == ["002_Happy_1", "003_Happy_2"]
 
 
