@@ -21,10 +21,11 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from pipeline.evaluate import Context, evaluate_set
-from pipeline.generation.stage import run as generate_set
-from pipeline.generation.stage import stage_config
-from pipeline.train import train
+from pipeline.config import full_config
+from pipeline.evaluation.context import Context
+from pipeline.evaluation.suite import evaluate_set
+from pipeline.generation.sets import run as generate_set
+from pipeline.model.training import train
 
 KEYS_UNSEEN = ("oration_hand_height", "oration_gt_hand_height", "highest_training_style_hand_height",
                "oration_hand_height_distance_to_gt", "oration_recognized")
@@ -48,7 +49,7 @@ def main() -> None:
     sets = "generate.stage.sets"
     overrides = [*args.overrides, f"paths.models={models}", f"paths.outputs={outputs}",
                  f"{sets}.heldout.model={args.variant}", f"{sets}.unseen.model={args.variant}", "generate.threads=1"]
-    _, cfg = stage_config(["set=unseen", *overrides])
+    cfg = full_config(overrides)
     res: dict[str, float] = {}
     if not args.no_train:
         t0 = time.perf_counter()

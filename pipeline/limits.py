@@ -1,7 +1,7 @@
 """Size bounds on user input (conf/limits/default.yaml): every reader checks a file here before reading it.
 
 A file beyond its bound, or a path that is not a regular file (a FIFO would block the read forever, /dev/zero
-would never end), is refused with a one-line UserError naming it. `load_params` installs the `limits` node of
+would never end), is refused with a one-line UserError naming it. `stage_config` installs the `limits` node of
 params.yaml; tools that read no params.yaml use conf/limits/default.yaml as it is.
 """
 from __future__ import annotations
@@ -12,7 +12,10 @@ import stat
 from pathlib import Path
 from typing import Any, Mapping
 
+from omegaconf import OmegaConf
+
 from pipeline.errors import UserError
+from pipeline.locations import CONF_DIR
 
 _FILE = "limits/default.yaml"
 _current: dict[str, Any] | None = None
@@ -20,10 +23,6 @@ _current: dict[str, Any] | None = None
 
 @functools.cache
 def _defaults() -> dict[str, Any]:
-    from omegaconf import OmegaConf
-
-    from pipeline.config import CONF_DIR
-
     return OmegaConf.to_container(OmegaConf.load(CONF_DIR / _FILE), resolve=True)  # type: ignore[return-value]
 
 

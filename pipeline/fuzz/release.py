@@ -8,6 +8,7 @@ reader under test is `import_release` on the unpacked folder, then generation's 
 from __future__ import annotations
 
 import contextlib
+import copy
 import functools
 import io
 import json
@@ -38,6 +39,15 @@ DEFINITION = {"bone_names": ["Hips", "Spine", "Head"], "parents": [-1, 0, 1], "d
 ATTRS = {"speech_encoder.pt": {"layer1": {"padding_mode": "replicate"}},
          "style_encoder.pt": {"encoder.blocks.0.attention.multi_head_attention": {"num_heads": HEADS}},
          "decoder.pt": {}}
+
+
+
+@functools.cache
+def _paper_settings() -> dict[str, Any]:
+    """The composed `experiment=paper` config as plain values (what the importer command stores), once."""
+    from pipeline.config import compose, plain
+
+    return plain(compose(["experiment=paper"]))
 
 
 def _block_class() -> type:
@@ -103,10 +113,9 @@ def _authors_state() -> dict[str, dict[str, Any]]:
     import torch
 
     from pipeline.model import importer
-    from pipeline.model.release import base_model_config
     from pipeline.model.zeggs import build_model
 
-    cfg = base_model_config()
+    cfg = copy.deepcopy(_paper_settings()["model"])
     for part, sizes in SIZES.items():
         cfg[part].update(sizes)
     cfg.update(n_joints=N_JOINTS, audio_dim=AUDIO_DIM, dt=1.0 / 60.0)
@@ -296,7 +305,7 @@ def read_release_case(path: Path) -> None:
     from pipeline.errors import UserError
     from pipeline.fuzz.targets import Finding, _require
     from pipeline.generation.checkpoint import load_checkpoint
-    from pipeline.model.release import base_model_config, import_release
+    from pipeline.model.release import import_release
     from pipeline.model.zeggs import STAT_KEYS
 
     folder, out = path.with_suffix(""), path.with_name(path.stem + "_imported")
@@ -305,7 +314,8 @@ def read_release_case(path: Path) -> None:
     with zipfile.ZipFile(path) as z:
         z.extractall(folder)
     try:
-        ckpt = import_release(folder, out, base_model_config())
+        settings = _paper_settings()
+        ckpt = import_release(folder, out, settings["model"], settings)
     except UserError as err:
         if str(folder) not in str(err):
             raise Finding(f"release: error does not name a file of the release: {err}") from None

@@ -233,16 +233,16 @@ def _ratings_seeds() -> tuple[bytes, ...]:
 
 
 def read_ratings_case(path: Path) -> None:
-    """`python -m analysis`: load and validate the runs, then the whole analysis."""
-    from analysis.options import Options
+    """`python -m pipeline.commands.analysis`: load and validate the runs, then the whole analysis."""
     from analysis.ratings import load_runs
     from analysis.report import analyse
 
-    runs = load_runs(path, Options())
+    options = _analysis_options()
+    runs = load_runs(path, options)
     for run in runs:
         _require(run.cells.shape == (len(run.participants), len(run.systems), len(run.styles)), "cells shape")
         _require(bool(np.isfinite(run.cells).all()), "non-finite cell means")
-    res = analyse(runs, Options())
+    res = analyse(runs, options)
     _require(len(res.descriptives) > 0, "no descriptives")
 
 
@@ -252,6 +252,24 @@ CKPT_MODEL = {"speech": {"hidden_dim": 8, "output_dim": 8, "kernel_size": 3, "dr
               "style": {"hidden_dim": 8, "embedding_dim": 4, "heads": 2, "conv_dropout": 0.1, "attn_dropout": 0.1,
                         "kernel_size": 3},
               "generator": {"hidden_dim": 8, "layers": 1, "init_hidden_dim": 8}}
+
+
+@functools.cache
+def _settings() -> dict:
+    from omegaconf import OmegaConf
+
+    from pipeline.config import compose
+
+    root = compose()
+    return {"audio": OmegaConf.to_container(root.audio), "features": OmegaConf.to_container(root.features)}
+
+
+@functools.cache
+def _analysis_options():
+    from analysis.options import options_from_mapping
+    from pipeline.config import compose
+
+    return options_from_mapping(compose().stats.analysis)
 
 
 @functools.cache
@@ -266,8 +284,9 @@ def _checkpoint_seeds() -> tuple[bytes, ...]:
     skeleton = {"names": list(STYLE_NAMES), "parents": list(STYLE_PARENTS),
                 "offsets": [list(map(float, o)) for o in STYLE_OFFSETS]}
     buf = io.BytesIO()
+    settings = _settings()  # the audio and feature settings training stores with a model
     torch.save({"model": model.state_dict(), "skeleton": skeleton, "iteration": 0,
-                "model_cfg": {**CKPT_MODEL, "n_joints": J, "audio_dim": 81, "dt": 1.0 / 60.0}}, buf)
+                "model_cfg": {**CKPT_MODEL, "n_joints": J, "audio_dim": 81, "dt": 1.0 / 60.0}, **settings}, buf)
     return (buf.getvalue(),)
 
 
@@ -329,7 +348,7 @@ def read_checkpoint_case(path: Path) -> None:
 
 @functools.cache
 def _override_seeds() -> tuple[bytes, ...]:
-    return (b"seed=3\ntemperature=0.5\naudio=a.wav\n", b"train.iters=5\nmodel.speech.hidden_dim=8\nseed=1\n",
+    return (b"seed=3\ntemperature=0.5\nspeech=a.wav\n", b"train.iters=5\nmodel.speech.hidden_dim=8\nseed=1\n",
             b"style=[a.bvh,b.bvh]\nweights=[0.5,0.5]\nfeatures.mirror=false\n")
 
 
@@ -339,20 +358,21 @@ def _hydra_seeds() -> tuple[bytes, ...]:
 
 
 def read_overrides_case(path: Path) -> None:
-    """Stage CLI arguments (one per line): params.yaml overrides and generate's bare options."""
+    """Stage CLI arguments (one per line): params.yaml overrides, and the generate command's options."""
     from omegaconf import DictConfig
 
-    from pipeline.config import load_params
-    from pipeline.generate import apply_overrides
+    from pipeline.config import full_config
+    from pipeline.generation.generator import generate_options
 
     args = path.read_bytes().decode("utf-8", errors="surrogateescape").splitlines()
-    cfg = load_params(args)
-    _require(isinstance(cfg, DictConfig), "not a config")
-    apply_overrides(cfg, [a for a in args if a.split("=", 1)[0].split(".")[0] in cfg.generate])
+    options = set(generate_options())  # the generate command's keys; the rest are a stage's params.yaml keys
+    mine = [a for a in args if a.lstrip("+~").split("=", 1)[0].split(".")[0] in options]
+    _require(isinstance(full_config([a for a in args if a not in mine]), DictConfig), "not a config")
+    _require(isinstance(generate_options(mine), DictConfig), "not generation options")
 
 
 def read_hydra_case(path: Path) -> None:
-    """Hydra overrides (one per line) of the stand-alone tools (`python -m pipeline.generate`, `summary`)."""
+    """Hydra overrides (one per line) of the stand-alone tools (`python -m pipeline.commands.generate`, `summary`)."""
     from omegaconf import DictConfig
 
     from pipeline.config import compose
@@ -371,7 +391,7 @@ def _batch_seeds() -> tuple[bytes, ...]:
 
 
 def read_batch_case(path: Path) -> None:
-    """`python -m pipeline.generate batch=jobs.csv`: every row parsed, its paths inside their folders."""
+    """`python -m pipeline.commands.generate batch=jobs.csv`: every row parsed, its paths inside their folders."""
     from pipeline.generation.batch import parse_jobs
 
     for job in parse_jobs(path):

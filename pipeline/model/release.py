@@ -1,4 +1,4 @@
-"""The authors' released model folder -> one of our checkpoints (`python -m pipeline.model.importer`).
+"""The authors' released model folder -> one of our checkpoints (`python -m pipeline.commands.importer`).
 
 A release (docs/authors.md, "Released checkpoints") holds `saved_models/{speech_encoder,decoder,style_encoder}.pt`
 (whole pickled modules, read by `pipeline.model.importer` without running any pickled code), `options.json`
@@ -23,9 +23,9 @@ from typing import Any, Mapping
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
 from pipeline.errors import UserError, reason
+from pipeline.generation.checkpoint import check_sizes
 from pipeline.io import atomic_path
 from pipeline.limits import check_file
 from pipeline.model import importer
@@ -206,8 +206,6 @@ def _build_checked(cfg: dict[str, Any], ckpts: Mapping[str, importer.AuthorsChec
                    paths: Mapping[str, Path]) -> ZeroEGGS:
     """The model of `cfg`, after its shapes were checked against the release's tensors on the meta device: sizes
     in options.json that a corrupt file made absurd (10**12 units) are refused before any memory is allocated."""
-    from pipeline.generation.checkpoint import check_sizes
-
     weights = {f"{role}.{k}": v for role, c in ckpts.items() for k, v in c.state_dict.items()}
     try:
         check_sizes(cfg, weights)  # before the meta build: it loops once per layer
@@ -223,8 +221,11 @@ def _build_checked(cfg: dict[str, Any], ckpts: Mapping[str, importer.AuthorsChec
     return build_model(cfg)
 
 
-def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping) -> Path:
-    """Convert a release folder into `out/checkpoint.pt` (written atomically); returns its path."""
+def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping, settings: Mapping) -> Path:
+    """Convert a release folder into `out/checkpoint.pt` (written atomically); returns its path.
+
+    `settings` are the `audio` and `features` settings stored with it (generation computes its inputs with them).
+    """
     if Path(out).exists() and not Path(out).is_dir():
         raise UserError("out must be a folder (the checkpoint is written into it)", out)
     paths = release_paths(Path(release))
@@ -251,14 +252,8 @@ def import_release(release: str | Path, out: str | Path, base_model_cfg: Mapping
               "audio_std": "pooled", "offsets": "mean local joint positions of stats.npz (outputs use the style BVH's)"}
     target = Path(out) / CHECKPOINT
     with atomic_path(target) as tmp:
-        torch.save({"model": model.state_dict(), "model_cfg": cfg, "skeleton": skeleton, "source": source}, tmp)
+        torch.save({"model": model.state_dict(), "model_cfg": cfg, "skeleton": skeleton, "source": source,
+                    "audio": dict(settings["audio"]), "features": dict(settings["features"])}, tmp)
     log.info("imported %s (%d joints, %d parameters) into %s", release, len(names),
              sum(p.numel() for p in model.parameters()), target)
     return target
-
-
-def base_model_config() -> dict[str, Any]:
-    """conf/model/zeggs.yaml as a plain dict (the v1 network: dropouts and the rest the release does not say)."""
-    from pipeline.config import CONF_DIR
-
-    return OmegaConf.to_container(OmegaConf.load(CONF_DIR / "model" / "zeggs.yaml"), resolve=True)  # type: ignore

@@ -1,7 +1,7 @@
 """BVH files: the text format (a vectorised reader and writer) and its channels <-> local quaternions.
 
 The number codecs are in `pipeline.motion.decimal_text`, frame-rate conversion in `pipeline.motion.resample`,
-the CLI in `pipeline.motion.bvh_cli` and a random take for tests and benchmarks in `pipeline.motion.bvh_bench`.
+the command in `pipeline.commands.bvh` and a random take for tests and benchmarks in `pipeline.motion.bvh_bench`.
 
 Conventions (docs/ARCHITECTURE.md): a joint whose channels read `Zrotation Yrotation Xrotation` has
 R = Rz(z) Ry(y) Rx(x), i.e. scipy `Rotation.from_euler("ZYX", [z, y, x], degrees=True)` (intrinsic,

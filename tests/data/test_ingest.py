@@ -72,7 +72,7 @@ def _build(clean: Path, info: Path, **kw) -> pd.DataFrame:
 
 def _cfg(clean: Path, info: Path, processed: Path, **data) -> dict:
     return {"data": {"raw_dir": str(clean), "info_csv": str(info), "fps": FPS, "styles": STYLES,
-                     "max_audio_shortfall_s": 0.5, "max_offset_diff_cm": 1e-3} | data,
+                     "max_audio_shortfall_s": 0.5, "max_offset_diff_cm": 1e-3, "heldout_takes": None} | data,
             "paths": {"processed": str(processed)}}
 
 
@@ -228,7 +228,7 @@ def test_bad_info_csv(tmp_path: Path) -> None:
 
 def _run_cli(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, "-m", "pipeline.data.ingest", *overrides], cwd=tmp_path, env=env,
+    return subprocess.run([sys.executable, "-m", "pipeline.stages.ingest", *overrides], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
 
 

@@ -46,7 +46,7 @@ def test_takes_table_per_variant() -> None:
 
 
 def test_each_model_folder_lists_the_takes_it_used(tmp_path: Path) -> None:
-    from pipeline.train import train
+    from pipeline.model.training import train
     from tests.model.model_takes import make_features_dir
     from tests.model.test_train import FAST
 

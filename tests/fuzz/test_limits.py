@@ -16,7 +16,7 @@ from omegaconf import OmegaConf
 
 from pipeline import limits
 from pipeline.audio import load_audio
-from pipeline.config import compose, load_params
+from pipeline.config import compose, stage_config
 from pipeline.data import split_zip
 from pipeline.errors import UserError
 from pipeline.fuzz.targets import _bvh_seeds, _ratings_seeds
@@ -97,7 +97,7 @@ def test_ratings_csv_beyond_its_bound(tmp_path):
 
 def test_an_absurd_override_string_is_refused():
     huge = "train.iters=" + "9" * 100_000
-    for load in (lambda: load_params([huge]), lambda: compose([huge])):
+    for load in (lambda: stage_config([huge], ["seed"]), lambda: compose([huge])):
         with pytest.raises(UserError, match=r"override of 100012 characters .*\(limits.max_override_chars"):
             load()
 
@@ -107,9 +107,9 @@ def test_a_stage_uses_the_limits_of_its_params(tmp_path):
     params.limits.max_file_mb.bvh = 0.5
     path = tmp_path / "params.yaml"
     OmegaConf.save(params, path)
-    load_params([], path)
+    stage_config([], ["seed"], path)
     assert limits.max_bytes("bvh") == 500_000
-    load_params(["limits.max_override_chars=20"], path)
+    stage_config(["limits.max_override_chars=20"], ["seed"], path)
     with pytest.raises(UserError, match="beyond the 20 accepted"):
         compose(["x" * 30])
 

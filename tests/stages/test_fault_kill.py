@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -50,8 +51,15 @@ def _clone(dest: Path) -> Path:
     env = _env()
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
         subprocess.run(cmd, cwd=dest, check=True, env=env, capture_output=True)
-    subprocess.run([sys.executable, "-m", "pipeline.config", *REDUCED], cwd=dest, env=env, check=True)
+    subprocess.run([sys.executable, "-m", "pipeline.commands.params", *REDUCED], cwd=dest, env=env, check=True)
     return dest
+
+
+def _select(params: dict, key: str):
+    node = params
+    for part in key.split("."):
+        node = node[part]
+    return node
 
 
 def _stage_outputs(repo: Path) -> dict[str, list[str]]:
@@ -75,7 +83,7 @@ def _stage_outputs(repo: Path) -> dict[str, list[str]]:
                 if isinstance(value, dict):
                     for k, v in value.items():
                         p = p.replace(f"${{item.{k}}}", str(v))
-                p = p.replace("${data.raw_dir}", params["data"]["raw_dir"])
+                p = re.sub(r"\$\{([a-z_.]+)\}", lambda m: str(_select(params, m.group(1))), p)
                 paths.append(p)
         lock_paths[name] = paths
     return lock_paths
@@ -231,8 +239,8 @@ def save(obj, f, *args, **kwargs):
         os.kill(os.getpid(), signal.SIGKILL)
     return _save(obj, f, *args, **kwargs)
 torch.save = save
-sys.argv = ["pipeline.train", *sys.argv[1:]]
-runpy.run_module("pipeline.train", run_name="__main__")
+sys.argv = ["pipeline.stages.train", *sys.argv[1:]]
+runpy.run_module("pipeline.stages.train", run_name="__main__")
 """
 
 
