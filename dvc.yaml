@@ -12,6 +12,7 @@ stages:
         - pipeline/data/synthetic.py
         - pipeline/data/speech_synth.py
         - pipeline/data/espeak.py
+        - pipeline/data/espeak_engine.py
         - pipeline/data/room.py
         - pipeline/assets/words
         - pipeline/data/zeggs_skeleton.py

@@ -42,6 +42,14 @@ synth:
   - 28.0
   sample_rate: 48000
   voice: formant
+  timing: events
+  acoustic_onset:
+    sample_rate: 16000
+    hop_s: 0.01
+    window_s:
+    - -0.05
+    - 0.1
+    stroke_lag_s: 0.0
   speech:
     lead_in_s:
     - 0.4

@@ -8,6 +8,16 @@ sample_rate: 48000
 # Who speaks the corpus: `formant` (pipeline/data/speech_synth.py, a source-filter voice of its own plan) or
 # `espeak` (pipeline/data/espeak.py, the espeak-ng engine timed by its word and phoneme events).
 voice: formant
+# What the gestures are timed to: `events`, the voice's own syllable onsets (its plan, or espeak's phoneme
+# events), or `acoustic`, the onset that librosa's detector hears in each syllable of the recorded take (after
+# the room): the detector and settings the evaluate stage scores beats against (evaluate.beat.onset_hop_s,
+# audio.sample_rate), so that a stroke sits where an onset is heard, as it can be found in any voice.
+timing: events
+acoustic_onset:
+  sample_rate: 16000
+  hop_s: 0.01
+  window_s: [-0.05, 0.1]           # from this before the syllable's start to this after its vowel starts
+  stroke_lag_s: 0.0                # heard onset -> stroke hit (replaces motion.stroke_lag_s: the onset is heard)
 
 # Speech of the formant voice (pipeline/data/speech_synth.py). Speaker and text are drawn per take, independently of the style,
 # so that the style of a take can only be learnt from its motion (the style example), not from its audio.

@@ -40,6 +40,7 @@ class SpeechEvents:
     phrases: np.ndarray  # (Q, 2) start, end of each phrase
     pauses: np.ndarray  # (P, 2) start, duration of the silences between phrases (and at the ends)
     voice: Mapping[str, Any] = field(default_factory=dict)  # the speaker drawn (espeak: voice, prosody, text)
+    heard: np.ndarray = field(default_factory=lambda: np.zeros(0))  # onsets heard in the audio (acoustic timing)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (rounded to the millisecond) for style_params.json."""
@@ -52,6 +53,7 @@ class SpeechEvents:
             "phrases": r(self.phrases),
             "pauses": r(self.pauses),
             **({"voice": dict(self.voice)} if self.voice else {}),
+            **({"heard_onsets": r(self.heard)} if self.heard.size else {}),
         }
 
 

@@ -70,9 +70,11 @@ MOTION_KEYS = (
     "loop_max_scale", "loop_max_gap_s", "loop_width", "other_hand", "pause_narrow_cm", "prep_scale", "rest_pause",
     "spine_follow", "stroke_lag_s", "stroke_min_gap", "sway_fore_aft", "toe_out", "wrist_stroke",
 )
-SYNTH_KEYS = ("takes_per_style", "heldout_per_style", "take_seconds", "sample_rate", "voice", "speech", "espeak",
-              "room", "motion", "jitter", "styles")
+SYNTH_KEYS = ("takes_per_style", "heldout_per_style", "take_seconds", "sample_rate", "voice", "timing",
+              "acoustic_onset", "speech", "espeak", "room", "motion", "jitter", "styles")
 VOICES = ("formant", "espeak")
+TIMINGS = ("events", "acoustic")
+ACOUSTIC_KEYS = ("sample_rate", "hop_s", "window_s", "stroke_lag_s")
 # Parameters that a per-take draw may not push below these values.
 _FLOORS = {"stroke_amp": 0.0, "stroke_dur": 0.12, "sway_amp": 0.0, "sway_period": 0.8, "sway_yaw": 0.0,
            "bob": 0.0, "finger_curl": 0.0, "hand_spread": 8.0}
@@ -251,6 +253,15 @@ def _rest_time(lo: float, hi: float, onsets: np.ndarray, phrase_starts: np.ndarr
     return 0.5 * (lo + hi)
 
 
+def _snap(times: np.ndarray, anchors: np.ndarray, reach: float) -> np.ndarray:
+    """Each time moved to the nearest anchor if one lies within `reach` s, else kept."""
+    if anchors.size == 0 or times.size == 0:
+        return times
+    d = np.abs(times[:, None] - anchors[None, :])
+    near = anchors[d.argmin(axis=1)]
+    return np.where(d.min(axis=1) <= reach, near, times)
+
+
 def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params: Mapping[str, Any],
                motion: Mapping[str, Any]) -> BeatTrack:
     """Beat strokes as loops: between two hits of one phrase the hand travels a loop (up, then down into the
@@ -265,8 +276,11 @@ def beat_track(strokes: np.ndarray, events: SpeechEvents, t: np.ndarray, params:
     hits = strokes[:, 0]
     w = strokes[:, 1:3] * strokes[:, 3:4]
     phrase = np.searchsorted(events.phrases[:, 0], hits - lag, side="right")
-    onsets = events.onset + lag
-    phrase_starts = events.phrases[:, 0] + lag
+    # Rests fall on syllable onsets: the heard ones under acoustic timing (a phrase's start moved to the
+    # nearest heard onset within half a stroke), else the planned ones.
+    anchors = events.heard if events.heard.size else events.onset
+    onsets = anchors + lag
+    phrase_starts = _snap(events.phrases[:, 0], anchors, 0.5 * float(params["stroke_dur"])) + lag
     prep_s = float(motion["prep_scale"]) * float(params["stroke_dur"])
     margin = 0.5 * float(params["stroke_dur"])
     max_gap = float(motion["loop_max_gap_s"])
@@ -600,10 +614,13 @@ def check_settings(synth: Mapping[str, Any]) -> None:
             raise UserError(f"{group} lacks {', '.join(missing)}{hint}")
     if synth["voice"] not in VOICES:
         raise UserError(f"synth.voice must be one of {', '.join(VOICES)}, got {synth['voice']!r}")
+    if synth["timing"] not in TIMINGS:
+        raise UserError(f"synth.timing must be one of {', '.join(TIMINGS)}, got {synth['timing']!r}")
     from pipeline.data.espeak import ESPEAK_KEYS
 
     for group, keys, have in (("synth.espeak", ESPEAK_KEYS if synth["voice"] == "espeak" else (), synth["espeak"]),
-                              ("synth.room", ROOM_KEYS + ("enabled",), synth["room"])):
+                              ("synth.room", ROOM_KEYS + ("enabled",), synth["room"]),
+                              ("synth.acoustic_onset", ACOUSTIC_KEYS, synth["acoustic_onset"])):
         missing = [k for k in keys if k not in have]
         if missing:
             raise UserError(f"{group} lacks {', '.join(missing)}{hint}")
@@ -676,6 +693,49 @@ def speak(duration: float, rng: np.random.Generator, sr: int, synth: Mapping[str
     raise UserError(f"synth.voice must be one of {', '.join(VOICES)}, got {synth['voice']!r}")
 
 
+def acoustic_onsets(wave: np.ndarray, sr: int, cfg: Mapping[str, Any]) -> np.ndarray:
+    """Onset times (s) that librosa's onset detector finds in `wave` resampled to `cfg.sample_rate`, at a hop
+    of `cfg.hop_s`: the detector (and settings) that the evaluate stage scores motion beats against
+    (pipeline/metrics.py, audio_onset_frames), on what a microphone heard (after the room)."""
+    import librosa
+
+    rate = int(cfg["sample_rate"])
+    x = np.asarray(wave, dtype=np.float64)
+    if sr != rate:
+        x = librosa.resample(x, orig_sr=sr, target_sr=rate, res_type="soxr_hq")
+    hop = max(1, int(round(rate * float(cfg["hop_s"]))))
+    return np.asarray(librosa.onset.onset_detect(y=x.astype(np.float32), sr=rate, hop_length=hop, units="time"),
+                      dtype=np.float64)
+
+
+def time_to_acoustic(events: SpeechEvents, found: np.ndarray, window: Sequence[float]) -> SpeechEvents:
+    """The events with each syllable's onset moved to the acoustic onset heard in it: of the `found` onsets
+    from window[0] s around the syllable's start to window[1] s after its vowel starts (never past its end),
+    the one nearest the vowel. A stressed syllable in which none is heard loses its stress (gets no stroke);
+    an unstressed one keeps its planned onset (it only places rests)."""
+    onset = events.onset
+    nucleus = onset + events.consonant
+    lo = onset + float(window[0])
+    hi = np.minimum(nucleus + float(window[1]), onset + events.length)
+    # The two found onsets either side of the vowel's start (sentinels at +-inf), the nearer inside the window.
+    f = np.concatenate([[-np.inf], np.sort(np.asarray(found, dtype=np.float64)), [np.inf]])
+    k = np.searchsorted(f, nucleus)
+    cands = np.stack([f[k - 1], f[k]], axis=1)
+    inside = (cands >= lo[:, None]) & (cands < hi[:, None])
+    dist = np.where(inside, np.abs(cands - nucleus[:, None]), np.inf)
+    best = cands[np.arange(onset.size), dist.argmin(axis=1)] if onset.size else onset
+    heard = np.isfinite(dist.min(axis=1))
+    return dataclasses.replace(events, onset=np.where(heard, best, onset), stress=events.stress & heard,
+                               heard=np.sort(np.asarray(found, dtype=np.float64)))
+
+
+def motion_timing(synth: Mapping[str, Any]) -> dict[str, Any]:
+    """`synth.motion` with the stroke lag of `synth.timing`: after a planned onset (`events`), or after a heard
+    one (`acoustic`, acoustic_onset.stroke_lag_s)."""
+    lag = synth["acoustic_onset"]["stroke_lag_s"] if synth["timing"] == "acoustic" else synth["motion"]["stroke_lag_s"]
+    return {**synth["motion"], "stroke_lag_s": float(lag)}
+
+
 def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapping[str, Any], seed: int,
                     number: int, fps: float) -> tuple[dict[str, Any], np.ndarray, SpeechEvents, "Take"]:
     """One take numbered `number`: its jittered parameters, speech wave, speech events and motion."""
@@ -687,7 +747,10 @@ def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapp
     if synth["room"]["enabled"]:
         wave, room = apply_room(wave, int(synth["sample_rate"]), take_rng(seed, number, 3), synth["room"])
         events = dataclasses.replace(events, voice={**events.voice, "room": room})
-    take = generate_motion(skel, params, events, n_frames, fps, synth["motion"], take_rng(seed, number, 2))
+    if synth["timing"] == "acoustic":
+        acfg = synth["acoustic_onset"]
+        events = time_to_acoustic(events, acoustic_onsets(wave, int(synth["sample_rate"]), acfg), acfg["window_s"])
+    take = generate_motion(skel, params, events, n_frames, fps, motion_timing(synth), take_rng(seed, number, 2))
     return params, wave, events, take
 
 
@@ -745,7 +808,8 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
         "fps": fps,
         "sample_rate": sr,
         "units": {"length": "cm", "angle": "deg", "time": "s", "frequency": "Hz"},
-        "stroke_lag_s": motion["stroke_lag_s"],
+        "stroke_lag_s": motion_timing(synth)["stroke_lag_s"],
+        "timing": synth["timing"],
         "motion": dict(motion),
         "measured_definitions": {
             "hand_height": "mean world height of both wrists (RightHand, LeftHand)",

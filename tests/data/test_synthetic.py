@@ -313,3 +313,52 @@ def test_full_setting_is_the_size_of_the_real_dataset():
     ci = compose([])
     ci_minutes = len(ci.data.styles) * ci.synth.takes_per_style * float(np.mean(ci.synth.take_seconds)) / 60.0
     assert ci_minutes < 30.0 and ci.synth.heldout_per_style >= 1
+
+
+def _events(onset, consonant, length, stress):
+    from pipeline.data.speech_synth import events_from_rows
+
+    rows = [(o, n, c, s, i, 0, 0) for i, (o, c, n, s) in enumerate(zip(onset, consonant, length, stress))]
+    return events_from_rows(rows, [[onset[0], onset[-1] + length[-1]]], 10.0)
+
+
+def test_time_to_acoustic_moves_onsets_to_the_heard_onset_nearest_the_vowel():
+    ev = _events([1.0, 2.0, 3.0, 4.0], [0.05, 0.05, 0.0, 0.05], [0.2, 0.2, 0.2, 0.2], [True, True, False, True])
+    # Syllable 0: two heard onsets in its window, 1.06 is nearer its vowel (1.05) than 0.97;
+    # syllable 1: the only onset is past its window (vowel + 0.1 s); syllable 2: unstressed, heard at 3.02;
+    # syllable 3: heard before its start, inside window[0] = -0.05 s.
+    found = np.array([0.97, 1.06, 2.2, 3.02, 3.96])
+    out = syn.time_to_acoustic(ev, found, [-0.05, 0.1])
+    np.testing.assert_allclose(out.onset, [1.06, 2.0, 3.02, 3.96])
+    assert out.stress.tolist() == [True, False, False, True]
+    np.testing.assert_allclose(out.heard, found)
+    none = syn.time_to_acoustic(ev, np.array([]), [-0.05, 0.1])
+    np.testing.assert_allclose(none.onset, ev.onset)
+    assert not none.stress.any()
+
+
+def test_acoustic_timing_puts_every_stroke_on_an_onset_the_detector_hears(synth_cfg):
+    """With synth.timing=acoustic the hits sit (after the acoustic lag) exactly on onsets that librosa's
+    detector finds in the take's own audio; with events timing most do not."""
+    skel = zeggs_skeleton(standing_hips_height(zeggs_skeleton(), synth_cfg["motion"]["knee_reach"]))
+    params = syn.style_table(synth_cfg, ["Neutral"])["Neutral"]
+    formant = {**synth_cfg, "voice": "formant", "room": {**synth_cfg["room"], "enabled": True}}
+    acoustic = {**formant, "timing": "acoustic", "take_seconds": [20.0, 20.0]}
+    _, wave, events, take = syn.synthesize_take(skel, params, acoustic, 3, 1, FPS)
+    found = syn.acoustic_onsets(wave, acoustic["sample_rate"], acoustic["acoustic_onset"])
+    lag = acoustic["acoustic_onset"]["stroke_lag_s"]
+    hits = take.strokes[:, 0] - lag
+    assert hits.size >= 5
+    assert np.min(np.abs(hits[:, None] - found[None]), axis=1).max() < 1e-9
+    planned = {**formant, "timing": "events", "take_seconds": [20.0, 20.0]}
+    _, wave0, events0, take0 = syn.synthesize_take(skel, params, planned, 3, 1, FPS)
+    assert np.array_equal(wave, wave0)  # the timing changes the motion only
+    off = np.min(np.abs(take0.strokes[:, 0, None] - planned["motion"]["stroke_lag_s"] - found[None]), axis=1)
+    assert np.mean(off < 1e-6) < 0.5
+    # The hands rest (between runs of strokes) on heard onsets too, where one lies between the two hits.
+    t = np.arange(take.quats.shape[0]) / FPS
+    rests = syn.beat_track(take.strokes, events, t, params, syn.motion_timing(acoustic)).rests[:, 0] - lag
+    rests0 = syn.beat_track(take0.strokes, events0, t, params, planned["motion"]).rests[:, 0]
+    rests0 = rests0 - planned["motion"]["stroke_lag_s"]
+    on_heard = [np.mean(np.min(np.abs(r[:, None] - found[None]), axis=1) < 1e-6) for r in (rests, rests0)]
+    assert rests.size >= 3 and on_heard[0] >= 0.7 and on_heard[0] > on_heard[1] + 0.3
