@@ -22,6 +22,7 @@ stages:
         - pipeline/config.py
         - pipeline/data/__init__.py
         - pipeline/data/espeak.py
+        - pipeline/data/espeak_engine.py
         - pipeline/data/room.py
         - pipeline/data/speech_synth.py
         - pipeline/data/synthetic.py
