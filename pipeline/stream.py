@@ -3,7 +3,7 @@
     python -m pipeline.stream speech=talk.wav style=happy.bvh out=talk_happy.bvh [chunk_ms=20 realtime=true
         send=udp://127.0.0.1:9000 loudness=file|prefix|off calibrate_seconds=3 ...every generate option]
 
-Writes the BVH (with the WAV and the style embedding beside it, as `pipeline.generate` does), prints the
+Writes the BVH (with the WAV and the style embedding beside it, as `pipeline.commands.generate` does), prints the
 lookahead, the latency percentiles (a chunk's arrival to its poses, beyond the lookahead) and the real-time
 factor as key=value lines, and optionally sends each pose to a loopback UDP port as it is made
 (`pipeline.generation.pose_packets`; receive with `python -m pipeline.stream_client`).
@@ -23,7 +23,7 @@ from pipeline import audio as audio_mod
 from pipeline.cli import entry_point
 from pipeline.config import CONF_DIR, compose, plain, split_overrides, take_args
 from pipeline.errors import UserError
-from pipeline.generation.generator import Generator, Result, _as_list, generate_options, set_threads
+from pipeline.generation.generator import Generator, Result, _as_list, generate_options, set_threads, style_frame_ranges
 from pipeline.generation import pose_packets as pk
 from pipeline.generation.streaming import Frames, StreamingGenerator, StyleSchedule, file_gain, stream_styles
 
@@ -102,12 +102,7 @@ def run(cfg: DictConfig) -> dict[str, float]:
     sender = pk.Sender(str(s.send)) if s.send is not None else None  # refuses non-loopback before any work
     gen = Generator(None, g)
     items = _as_list(g.style)
-    ranges = plain(g.frames)  # one range for every clip, or one per style (as pipeline.generate reads it)
-    if isinstance(ranges, (list, tuple)) and ranges and isinstance(ranges[0], (list, tuple, str, type(None))):
-        if len(ranges) != len(items):
-            raise UserError(f"{len(ranges)} frame ranges for {len(items)} styles")
-    else:
-        ranges = [ranges] * len(items)
+    ranges = style_frame_ranges(g.frames, len(items))
     posteriors = [gen.posterior(item, r) for item, r in zip(items, ranges)]
     comp = g.pca.component
     pca = gen.pca(g.pca.bank) if comp is not None else None

@@ -4,7 +4,7 @@ chunk_ms: 20             # audio chunk fed per step, in ms of the file's audio
 realtime: false          # feed the file at the speed it plays (true), or as fast as it is generated
 send: null               # udp://127.0.0.1:PORT: send each pose as it is made (loopback addresses only)
 # Loudness normalisation of a stream: file (the whole file's loudness measured up front: poses equal
-# `python -m pipeline.generate`), prefix (measured on the first calibrate_seconds, as a live input must:
+# `python -m pipeline.commands.generate`), prefix (measured on the first calibrate_seconds, as a live input must:
 # nothing comes out before then), off (no gain).
 loudness: file
 calibrate_seconds: 3.0

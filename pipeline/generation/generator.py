@@ -3,7 +3,7 @@ labels) -> BVH motion on the model's skeleton, with the WAV and the style embedd
 
 Python API::
 
-    gen = Generator("models/all/checkpoint.pt", generate_options())
+    gen = Generator("models/all/checkpoint.pt")          # options: conf/generate/default.yaml (generate_options())
     [res] = gen.generate("talk.wav", "happy.bvh", temperature=1.0, seed=1)
     res.quats, res.positions     # (T, J, 4), (T, J, 3) local joint transforms, root at the origin facing +z
     gen.write([res], "talk_happy.bvh", "talk.wav")
@@ -75,13 +75,25 @@ def _as_list(value: Any) -> list:
     return list(value) if isinstance(value, (list, tuple)) else [value]
 
 
+def style_frame_ranges(ranges: object, n_styles: int) -> list:
+    """The frame range of each style: one range ('START STOP', [START, STOP] or None) for all, or one per style."""
+    ranges = plain(ranges)
+    if isinstance(ranges, (list, tuple)) and ranges and isinstance(ranges[0], (list, tuple, str, type(None))):
+        if len(ranges) != n_styles:
+            raise UserError(f"{len(ranges)} frame ranges for {n_styles} styles")
+        return list(ranges)
+    return [ranges] * n_styles
+
+
 class Generator:
     """A loaded model, the audio and pose feature settings it was trained with, and the generation options.
 
     `self.cfg` holds `generate` (the options), `audio` and `features` (the checkpoint's).
     """
 
-    def __init__(self, checkpoint: str | Path | None, options: DictConfig | Mapping[str, Any]) -> None:
+    def __init__(self, checkpoint: str | Path | None, options: DictConfig | Mapping[str, Any] | None = None) -> None:
+        if options is None:
+            options = generate_options()
         # unresolved: the options of the generate stage (`stage`) refer to `data`, which a command has not
         g = OmegaConf.create(OmegaConf.to_container(options) if isinstance(options, DictConfig) else dict(options))
         loaded = load_checkpoint(checkpoint if checkpoint is not None else g.checkpoint, g.device)
@@ -270,12 +282,7 @@ class Generator:
         items = style if isinstance(style, (list, tuple)) else [style]
         if not items or any(i is None for i in items):
             raise UserError("no style given (style=clip.bvh, an embedding .npy or a label)")
-        ranges = plain(g.frames if frames is None else frames)
-        if isinstance(ranges, (list, tuple)) and ranges and isinstance(ranges[0], (list, tuple, str, type(None))):
-            if len(ranges) != len(items):
-                raise UserError(f"{len(ranges)} frame ranges for {len(items)} styles")
-        else:
-            ranges = [ranges] * len(items)
+        ranges = style_frame_ranges(g.frames if frames is None else frames, len(items))
         posteriors = [self.posterior(item, r) for item, r in zip(items, ranges)]
         speech = self.speech(audio) if not isinstance(audio, np.ndarray) else np.asarray(audio, np.float32)
         n_frames = len(speech)

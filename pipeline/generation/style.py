@@ -199,7 +199,7 @@ def load_labels(path: str | Path) -> LabelTable:
     """Read a label table written by `LabelTable.save`; UserError if missing or malformed."""
     path = Path(path)
     if not path.is_file():
-        raise UserError("no style-label table (build it with `python -m pipeline.generation.labels`)", path)
+        raise UserError("no style-label table (build it with `python -m pipeline.stages.labels`)", path)
     try:
         with np.load(path, allow_pickle=False) as z:
             return LabelTable([str(s) for s in z["labels"]], z["mu"], z["logvar"], z["bank_mu"],

@@ -9,7 +9,7 @@ included), `model_cfg` (conf/model/zeggs.yaml with the release's sizes) and `ske
 Two things the release does not hold as we do:
 - `audio_input_std` is one pooled number (the authors' statistics, `features.audio_std: pooled`): it is
   repeated over the audio bins, which normalises exactly as the pooled std does.
-- No file carries bone offsets. Generated BVHs take them from the style example (pipeline.generate writes
+- No file carries bone offsets. Generated BVHs take them from the style example (pipeline.generation.generator writes
   on the example's skeleton); the checkpoint's own offsets, used only when no example clip is given, are the
   mean local joint positions of the release's statistics (the lpos block of `anim_output_mean`).
 """

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import paper_options
+from tests.analysis.conftest import paper_options
 
 from analysis.art import aligned_ranks, art_contrasts
 from analysis.ratings import load_runs

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import paper_options
+from tests.analysis.conftest import paper_options
 
 from analysis.errors import UserError
 from analysis.ratings import level_order, load_runs
@@ -82,7 +82,7 @@ def test_cli_bad_file_exits_2_with_one_line_and_writes_nothing(tmp_path):
 
 
 def test_package_imports_no_torch_and_only_the_stdlib_plumbing_of_pipeline():
-    plumbing = "('pipeline', 'pipeline.errors', 'pipeline.io', 'pipeline.cli', 'pipeline.limits')"
+    plumbing = "('pipeline', 'pipeline.errors', 'pipeline.io', 'pipeline.cli', 'pipeline.limits', 'pipeline.locations')"
     code = ("import sys, analysis.write, analysis.simulate, analysis.report, analysis.plots; "
             "bad = [m for m in sys.modules if m.split('.')[0] == 'torch' "
             f"or (m.split('.')[0] == 'pipeline' and m not in {plumbing})]; "

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import paper_options
+from tests.analysis.conftest import paper_options
 
 from analysis.options import Options
 from analysis.ratings import load_runs

@@ -44,7 +44,7 @@ def test_extract_killed_while_writing_leaves_no_partial_folder(tmp_path):
     out = tmp_path / "extracted" / "clean"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     for _ in range(2):
-        proc = subprocess.Popen([sys.executable, "-m", "pipeline.data.split_zip", f"data.archive={archive}",
+        proc = subprocess.Popen([sys.executable, "-m", "pipeline.stages.extract", f"data.archive={archive}",
                                  f"data.extract_dir={out}"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         # kill once the temporary folder holds a drawn number of files: a moment inside the writing on any CPU,

@@ -84,15 +84,15 @@ def test_a_wav_whose_header_claims_days_is_refused_before_decoding(tmp_path):
 
 
 def test_ratings_csv_beyond_its_bound(tmp_path):
-    from analysis.options import Options
     from analysis.ratings import load_runs
+    from tests.analysis.conftest import paper_options
 
     path = tmp_path / "ratings.csv"
     path.write_bytes(_ratings_seeds()[0])
-    assert load_runs(path, Options())
+    assert load_runs(path, paper_options())
     _small(csv=1e-4)  # 100 bytes
     with pytest.raises(UserError, match="limits.max_file_mb.csv"):
-        load_runs(path, Options())
+        load_runs(path, paper_options())
 
 
 def test_an_absurd_override_string_is_refused():

@@ -1,4 +1,4 @@
-"""`python -m pipeline.stream` and its UDP client: the streamed BVH equals `pipeline.generate`'s, figures are
+"""`python -m pipeline.stream` and its UDP client: the streamed BVH equals `pipeline.commands.generate`'s, figures are
 printed, poses arrive over 127.0.0.1 complete and in order, non-loopback targets are refused in one line."""
 from __future__ import annotations
 

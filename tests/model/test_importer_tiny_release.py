@@ -1,4 +1,4 @@
-"""`python -m pipeline.model.importer` on a tiny release in the authors' format (the fuzzer's seed, so it runs
+"""`python -m pipeline.commands.importer` on a tiny release in the authors' format (the fuzzer's seed, so it runs
 without the authors' files): a valid release imports; absurd or hostile contents are one line naming the file."""
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 from pipeline.fuzz import release as tiny
 from pipeline.generation.checkpoint import load_checkpoint
-from pipeline.model.importer import main as importer_main
+from pipeline.commands.importer import main as importer_main
 
 
 @pytest.fixture
