@@ -157,12 +157,12 @@ def main() -> None:
 
 def onnxruntime_figure(model, audio_x: torch.Tensor, style_x: torch.Tensor, pose0: torch.Tensor, repeats: int,
                        threads: int) -> None:
-    """`ms_per_frame_b1_onnxruntime`: the graphs of `pipeline.export_onnx` run by onnxruntime at batch 1 (speech
-    and style encoding included, as in the fused timings), one decoder step per frame."""
+    """`ms_per_frame_b1_onnxruntime`: the graphs of `pipeline.commands.export_onnx` run by onnxruntime at batch 1
+    (speech and style encoding included, as in the fused timings), one decoder step per frame."""
     try:
         import onnxruntime as ort
 
-        from pipeline.export_onnx import export_graphs
+        from pipeline.commands.export_onnx import export_graphs
     except ImportError:
         print("ms_per_frame_b1_onnxruntime=nan")  # the onnx extra is not installed
         return

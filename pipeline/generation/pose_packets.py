@@ -1,4 +1,4 @@
-"""The UDP pose stream of `python -m pipeline.stream send=udp://127.0.0.1:PORT` (format: docs/streaming.md).
+"""The UDP pose stream of `python -m pipeline.commands.stream send=udp://127.0.0.1:PORT` (format: docs/streaming.md).
 
 Every datagram starts with the same 26-byte little-endian header: magic b"ZEGS", type (u8), version (u8),
 frame counter (u32), audio time of the frame (f64 s since the stream's start), sender wall clock (f64,

@@ -131,7 +131,7 @@ class StyleEncoder(nn.Module):
         x = self.conv_dropout(self.norm2(F.relu(self._conv(self.conv2, x, keep))))
         x = (x + positional_encoding(frames, x.shape[-1], x.device, x.dtype)) * keep
 
-        # torch.export (ONNX, pipeline.export_onnx) cannot branch on data: it always keeps the mask
+        # torch.export (ONNX, pipeline.commands.export_onnx) cannot branch on data: it always keeps the mask
         masked = torch.compiler.is_exporting() or bool(pad_mask.any())
         attn = self._self_attention(x, pad_mask if masked else None)
         x = self.attn_norm(self.attn_dropout(attn) + x) * keep

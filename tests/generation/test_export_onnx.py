@@ -1,4 +1,4 @@
-"""ONNX export (pipeline.export_onnx): a whole clip run through onnxruntime (speech encoder, style encoder, the
+"""ONNX export (pipeline.commands.export_onnx): a whole clip run through onnxruntime (speech encoder, style encoder, the
 decoder's initial state and one step per frame) matches the torch model to 1e-4 in fp32; the sidecar describes
 the features, the layout, the skeleton and the normalisation."""
 from __future__ import annotations
@@ -23,7 +23,7 @@ slow = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def exported(ws, tmp_path_factory):
-    from pipeline.export_onnx import main
+    from pipeline.commands.export_onnx import main
 
     out = tmp_path_factory.mktemp("onnx") / "export"
     main([f"checkpoint={ws.checkpoint}", f"out={out}", "opset=18"])
@@ -97,7 +97,7 @@ def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
 @pytest.mark.parametrize("args,match", [([], "no output folder"), (["opset=16"], "opset must be 17"),
                                         (["bogus=1"], "bogus")])
 def test_export_errors_are_one_line_and_leave_nothing(ws, tmp_path, capsys, args, match):
-    from pipeline.export_onnx import main
+    from pipeline.commands.export_onnx import main
 
     out = tmp_path / "export"
     extra = [] if args == [] else [f"out={out}"]

@@ -1,5 +1,6 @@
-"""`python -m pipeline.stream` and its UDP client: the streamed BVH equals `pipeline.commands.generate`'s, figures are
-printed, poses arrive over 127.0.0.1 complete and in order, non-loopback targets are refused in one line."""
+"""`python -m pipeline.commands.stream` and its UDP client: the streamed BVH equals
+`pipeline.commands.generate`'s, figures are printed,
+poses arrive over 127.0.0.1 complete and in order, non-loopback targets are refused in one line."""
 from __future__ import annotations
 
 import os
@@ -12,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import stream, stream_client
+from pipeline.commands import stream, stream_client
 from pipeline.commands.generate import main as generate_main
 from pipeline.generation import pose_packets as pk
 from pipeline.motion import bvh as bvh_mod
@@ -116,7 +117,7 @@ def test_realtime_feeds_at_playback_speed(ws, tmp_path, capsys):
 
 def test_non_loopback_target_is_one_line_exit_2_and_no_output(ws, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-m", "pipeline.stream",
+    proc = subprocess.run([sys.executable, "-m", "pipeline.commands.stream",
                            *_args(ws, tmp_path / "o.bvh", "send=udp://8.8.8.8:9000")],
                           capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
     assert proc.returncode == 2

@@ -1,6 +1,6 @@
-"""Receive the pose stream of `python -m pipeline.stream send=udp://...`, check it, write it as BVH.
+"""Receive the pose stream of `python -m pipeline.commands.stream send=udp://...`, check it, write it as BVH.
 
-    python -m pipeline.stream_client listen=udp://127.0.0.1:9000 out=received.bvh [timeout_s=5]
+    python -m pipeline.commands.stream_client listen=udp://127.0.0.1:9000 out=received.bvh [timeout_s=5]
 
 Start it before the stream. It stops at the stream's end datagram, or when nothing arrives for timeout_s.
 Checks: every datagram is a ZEGS one, the skeleton comes first, frame counters run 0..n-1 without gaps,
@@ -24,7 +24,7 @@ from pipeline.errors import UserError
 from pipeline.generation import pose_packets as pk
 from pipeline.io import atomic_path
 from pipeline.motion import bvh as bvh_mod
-from pipeline.stream import STREAM_CONF, percentile_ms
+from pipeline.commands.stream import STREAM_CONF, percentile_ms
 
 UNIT_TOL = 1e-3  # float32 quaternions of a unit norm
 
@@ -138,7 +138,7 @@ def client_config(argv: Sequence[str]):
 
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.stream_client key=value ...` (see the module docstring)."""
+    """`python -m pipeline.commands.stream_client key=value ...` (see the module docstring)."""
     cfg = client_config(sys.argv[1:] if argv is None else argv)
     if cfg.out is not None and not str(cfg.out).lower().endswith(".bvh"):
         raise UserError("output must be a .bvh path", cfg.out)

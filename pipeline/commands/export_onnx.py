@@ -1,6 +1,6 @@
 """ONNX export for game engines and other runtimes (docs/streaming.md, "Engine export").
 
-    python -m pipeline.export_onnx checkpoint=models/all/checkpoint.pt out=export/ [opset=18]
+    python -m pipeline.commands.export_onnx checkpoint=models/all/checkpoint.pt out=export/ [opset=18]
 
 Writes four graphs, each taking and giving raw (unnormalised) features, the normalisation being inside:
 
@@ -31,6 +31,7 @@ from torch import nn
 
 from pipeline.cli import entry_point
 from pipeline.config import apply_overrides
+from pipeline.locations import CONF_DIR
 from pipeline.errors import UserError
 from pipeline.generation.checkpoint import Loaded, load_checkpoint
 from pipeline.generation.decoder import speech_context
@@ -41,7 +42,7 @@ from pipeline.motion.features import block_slices
 log = logging.getLogger(__name__)
 
 SIDECAR = "zeroeggs.json"
-EXPORT_CONF = Path(__file__).resolve().parent.parent / "conf" / "stream" / "default.yaml"
+EXPORT_CONF = CONF_DIR / "stream" / "default.yaml"
 
 
 class SpeechEncoderGraph(nn.Module):
@@ -214,7 +215,7 @@ def export_config(argv: Sequence[str]):
 
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.export_onnx key=value ...` (see the module docstring)."""
+    """`python -m pipeline.commands.export_onnx key=value ...` (see the module docstring)."""
     cfg = export_config(sys.argv[1:] if argv is None else argv)
     if cfg.out is None:
         raise UserError("no output folder given (out=DIR)")

@@ -1,12 +1,12 @@
 """Stream an audio file through the streaming generator as if it were live (docs/streaming.md).
 
-    python -m pipeline.stream speech=talk.wav style=happy.bvh out=talk_happy.bvh [chunk_ms=20 realtime=true
+    python -m pipeline.commands.stream speech=talk.wav style=happy.bvh out=talk_happy.bvh [chunk_ms=20 realtime=true
         send=udp://127.0.0.1:9000 loudness=file|prefix|off calibrate_seconds=3 ...every generate option]
 
 Writes the BVH (with the WAV and the style embedding beside it, as `pipeline.commands.generate` does), prints the
 lookahead, the latency percentiles (a chunk's arrival to its poses, beyond the lookahead) and the real-time
 factor as key=value lines, and optionally sends each pose to a loopback UDP port as it is made
-(`pipeline.generation.pose_packets`; receive with `python -m pipeline.stream_client`).
+(`pipeline.generation.pose_packets`; receive with `python -m pipeline.commands.stream_client`).
 """
 from __future__ import annotations
 
@@ -167,7 +167,7 @@ def run(cfg: DictConfig) -> dict[str, float]:
 
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
-    """`python -m pipeline.stream key=value ...` (see the module docstring)."""
+    """`python -m pipeline.commands.stream key=value ...` (see the module docstring)."""
     cfg = stream_config(sys.argv[1:] if argv is None else argv)
     set_threads(cfg.generate.threads)
     for key, value in run(cfg).items():
