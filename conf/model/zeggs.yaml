@@ -1,5 +1,5 @@
 # ZeroEGGS v1 network (docs/authors.md, "Network"): 25,543,147 parameters for the 75-joint skeleton.
-# n_joints and audio_dim set the pose (15J+9 in, 15J+6 out) and audio sizes for `pipeline.summary`;
+# n_joints and audio_dim set the pose (15J+9 in, 15J+6 out) and audio sizes for `pipeline.commands.summary`;
 # training takes both from the features it reads (skeleton.json, audio.npy).
 n_joints: 75
 audio_dim: 81

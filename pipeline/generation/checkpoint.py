@@ -39,8 +39,8 @@ class Loaded:
 def model_config(ckpt: dict[str, Any]) -> dict[str, Any]:
     """The model config with n_joints, audio_dim and dt, from either checkpoint layout.
 
-    docs/ARCHITECTURE.md puts them all in `model_cfg`; pipeline.train writes the model node as
-    `model_config` with n_joints, audio_dim and dt beside it at the top level.
+    docs/ARCHITECTURE.md puts them all in `model_cfg`; the train stage (pipeline.model.training) writes the model
+    node as `model_config` with n_joints, audio_dim and dt beside it at the top level.
     """
     if "model_cfg" in ckpt:
         return dict(ckpt["model_cfg"])

@@ -3,7 +3,7 @@
 A release (docs/authors.md, "Released checkpoints") holds `saved_models/{speech_encoder,decoder,style_encoder}.pt`
 (whole pickled modules, read by `pipeline.model.importer` without running any pickled code), `options.json`
 (layer sizes) and `processed_v1/{stats.npz,data_definition.json}` (normalisation statistics; joint names, parents, dt).
-The result is a checkpoint as pipeline.train writes it for generation: `model` (state dict, statistics
+The result is a checkpoint as the train stage writes it for generation: `model` (state dict, statistics
 included), `model_cfg` (conf/model/zeggs.yaml with the release's sizes) and `skeleton`.
 
 Two things the release does not hold as we do:
