@@ -24,6 +24,14 @@ def _same_tree(a: Path, b: Path) -> bool:
     return not (cmp.left_only or cmp.right_only or cmp.diff_files or cmp.funny_files)
 
 
+def _files_in_temporaries(out: Path) -> int:
+    """Files so far under the extraction's temporary folders beside `out`."""
+    try:
+        return sum(1 for d in out.parent.glob(".*.tmp-*") for f in d.rglob("*") if f.is_file())
+    except FileNotFoundError:  # a temporary renamed away between glob and walk
+        return 0
+
+
 def test_extract_killed_while_writing_leaves_no_partial_folder(tmp_path):
     archive = tmp_path / "download" / "Zeggs_data.zip"
     archive.parent.mkdir()
@@ -39,9 +47,11 @@ def test_extract_killed_while_writing_leaves_no_partial_folder(tmp_path):
         proc = subprocess.Popen([sys.executable, "-m", "pipeline.data.split_zip", f"data.archive={archive}",
                                  f"data.extract_dir={out}"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
-        while proc.poll() is None and not any(".tmp-" in p.name for p in out.parent.glob(".*")):
-            time.sleep(0.002)
-        time.sleep(rng.uniform(0.0, 0.3))  # somewhere in the writing
+        # kill once the temporary folder holds a drawn number of files: a moment inside the writing on any CPU,
+        # where a drawn delay could outlast the whole extraction on a fast one
+        written = rng.randint(1, 16)
+        while proc.poll() is None and _files_in_temporaries(out) < written:
+            time.sleep(0.0005)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         assert proc.returncode == -signal.SIGKILL, "it finished before the kill: make the archive bigger"
