@@ -152,6 +152,7 @@ stages:
       - pipeline/errors.py
       - pipeline/io.py
       - pipeline/model/__init__.py
+      - pipeline/model/character.py
       - pipeline/model/folded.py
       - pipeline/model/generator.py
       - pipeline/model/losses.py
@@ -217,6 +218,7 @@ stages:
         - pipeline/generation/style.py
         - pipeline/io.py
         - pipeline/model/__init__.py
+        - pipeline/model/character.py
         - pipeline/model/folded.py
         - pipeline/model/generator.py
         - pipeline/model/speech_encoder.py
@@ -267,6 +269,7 @@ stages:
         - pipeline/generation/style.py
         - pipeline/io.py
         - pipeline/model/__init__.py
+        - pipeline/model/character.py
         - pipeline/model/folded.py
         - pipeline/model/generator.py
         - pipeline/model/speech_encoder.py
@@ -326,6 +329,7 @@ stages:
       - pipeline/generation/style.py
       - pipeline/io.py
       - pipeline/model/__init__.py
+      - pipeline/model/character.py
       - pipeline/model/folded.py
       - pipeline/model/generator.py
       - pipeline/model/speech_encoder.py

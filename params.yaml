@@ -744,6 +744,12 @@ evaluate:
     heldout: 2
     unseen: 1
     seconds: 8.0
+    video:
+      fps: 30.0
+      height: 360
+      gif_fps: 10.0
+      gif_width: 480
+      gif_seconds: 6.0
   real_speech:
     clips_dir: pipeline/assets/ljspeech
     styles:

@@ -31,7 +31,8 @@ from omegaconf import OmegaConf
 from pipeline.config import compose
 from pipeline.data.windows import FeatureStore, WindowSampler, select_clips
 from pipeline.data.zeggs_skeleton import zeggs_skeleton
-from pipeline.model.zeggs import _safe_std, build_model, gaze_in_root_space, integrate_root
+from pipeline.model.character import gaze_in_root_space, integrate_root, safe_std
+from pipeline.model.zeggs import build_model
 from pipeline.motion.features import input_dim
 from pipeline.model.training import LossFn, autocast, forward, to_tensors
 
@@ -82,7 +83,7 @@ def reference_unroll(model, speech, style, first_pose, root_pos, root_rot, gaze_
     batch, frames, _ = speech.shape
     if style.dim() == 2:
         style = style[:, None, :].expand(batch, frames, style.shape[-1])
-    in_std = _safe_std(model.anim_input_std)
+    in_std = safe_std(model.anim_input_std)
 
     def pose_input(pose, rpos, rrot):
         return (torch.cat([pose, gaze_in_root_space(gaze_target, rpos, rrot)], -1) - model.anim_input_mean) / in_std

@@ -217,13 +217,13 @@ def _run(cmd: list[str], what: str) -> None:
 
 
 def render(bvhs: Sequence[str | Path], out: str | Path, wav: str | Path | None = None, gif: str | Path | None = None,
-           labels: Sequence[str] | None = None, fps: float = 30.0, seconds: float | None = None, height: int = 360,
-           gif_fps: float = 10.0, gif_width: int = 480, gif_seconds: float | None = 6.0,
-           auto_wav: bool = True) -> Path:
+           labels: Sequence[str] | None = None, *, fps: float, seconds: float | None, height: int, gif_fps: float,
+           gif_width: int, gif_seconds: float | None, auto_wav: bool = True) -> Path:
     """Render one or more BVH clips side by side to `out` (.mp4, with the audio of `wav`) and optionally a GIF.
 
     The first clip sets the duration (capped at `seconds`); `wav` defaults to the first BVH's sibling .wav
-    when `auto_wav`. Outputs appear only when complete.
+    when `auto_wav`. Outputs appear only when complete. The video settings have no defaults here: they come
+    from conf/render/default.yaml (the command) or `evaluate.previews.video` (the evaluate stage's previews).
     """
     out = Path(out)
     if out.suffix.lower() != ".mp4":

@@ -36,6 +36,12 @@ previews:
   heldout: 2                     # held-out samples rendered side by side (GT | generated | mismatched)
   unseen: 1
   seconds: 8.0
+  video:                         # as conf/render/default.yaml's keys of the same names
+    fps: 30.0
+    height: 360
+    gif_fps: 10.0
+    gif_width: 480
+    gif_seconds: 6.0
 # Speech sync on recorded human speech (pipeline/evaluation/real_speech.py): the heldout set's model generates
 # for every clip in clips_dir with the first `split` take of each style as the example, `seeds` seeds from
 # `seed`, from the training mean pose. Baseline (also for the held-out set): the clip's own onsets shifted

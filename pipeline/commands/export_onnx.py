@@ -36,7 +36,8 @@ from pipeline.errors import UserError
 from pipeline.generation.checkpoint import Loaded, load_checkpoint
 from pipeline.generation.decoder import speech_context
 from pipeline.io import atomic_dir
-from pipeline.model.zeggs import STAT_KEYS, ZeroEGGS, rotate_yaw
+from pipeline.model.character import advance_root, rotate_yaw
+from pipeline.model.zeggs import STAT_KEYS, ZeroEGGS
 from pipeline.motion.features import block_slices
 
 log = logging.getLogger(__name__)
@@ -98,8 +99,8 @@ class DecoderStepGraph(nn.Module):
         out, new_state = m.generator.decoder.step(_pose_input(m, pose, root_pos, yaw, gaze_target),
                                                   torch.cat([speech, style], dim=-1), state)
         new_pose = out * m.anim_output_std + m.anim_output_mean
-        new_pos = root_pos + rotate_yaw(torch.cos(yaw), torch.sin(yaw), new_pose[:, lay.root_vel] * m.dt)
-        new_yaw = yaw + new_pose[:, lay.root_vrt][:, 1] * m.dt
+        new_pos, new_yaw = advance_root(root_pos, yaw, torch.cos(yaw), torch.sin(yaw), new_pose[:, lay.root_vel],
+                                        new_pose[:, lay.root_vrt][:, 1], m.dt)
         return new_pose, new_pos, new_yaw, new_state
 
 

@@ -308,8 +308,9 @@ def training_figures(ctx: Context, fig_dir: Path, dpi: int) -> int:
 
 
 def previews(ctx: Context, name: str, extra: Mapping[str, Any], out_dir: Path, count: int, seconds: float,
-             render: Callable[..., Path] | None = None) -> list[Path]:
-    """Render `count` clips of a set side by side: ground truth | generated | mismatched ground truth."""
+             video: Mapping[str, Any], render: Callable[..., Path] | None = None) -> list[Path]:
+    """Render `count` clips of a set side by side: ground truth | generated | mismatched ground truth; `video`:
+    fps, height, gif_fps, gif_width, gif_seconds (`evaluate.previews.video`)."""
     render = render_clips if render is None else render
     # audio take -> the motion of another take of its style (played with this audio)
     pairs = {d.take: m for m, d in S.mismatched_pairs(ctx.gt_clips(), ctx.gt_clips())}
@@ -330,7 +331,9 @@ def previews(ctx: Context, name: str, extra: Mapping[str, Any], out_dir: Path, c
             labels.append("mismatched")
         stem = f"{name}_{g.name}"
         done.append(render(panels, out_dir / f"{stem}.mp4", wav=g.wav, gif=out_dir / f"{stem}.gif", labels=labels,
-                           seconds=seconds))
+                           seconds=seconds, fps=float(video["fps"]), height=int(video["height"]),
+                           gif_fps=float(video["gif_fps"]), gif_width=int(video["gif_width"]),
+                           gif_seconds=None if video["gif_seconds"] is None else float(video["gif_seconds"])))
     return done
 
 
@@ -368,7 +371,8 @@ def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
         (model_figures or default_model_figures)(ctx, fig_dir, plot_dir)
         pcfg = ctx.ecfg["previews"]
         for name in ctx.ecfg["sets"]:
-            previews(ctx, name, extras[name], prev_dir, int(pcfg.get(name, 0)), float(pcfg["seconds"]), render)
+            previews(ctx, name, extras[name], prev_dir, int(pcfg.get(name, 0)), float(pcfg["seconds"]), pcfg["video"],
+                     render)
         text = json.dumps(to_json_value(results), indent=2, allow_nan=False) + "\n"
         with atomic_path(reports / "metrics.json") as tmp:
             tmp.write_text(text)

@@ -27,7 +27,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from pipeline.model.zeggs import ZeroEGGS, _safe_std, yaw_of
+from pipeline.model.character import safe_std, yaw_of
+from pipeline.model.zeggs import ZeroEGGS
 from pipeline.motion.torch_rotations import quat_from_yaw
 
 
@@ -107,7 +108,7 @@ class FusedDecoder:
         H, P, Y = gru.hidden_size, lay.input_dim, lay.output_dim
         self.H, self.layers = H, gru.num_layers
         in_mean = model.anim_input_mean.to(d)
-        in_std = _safe_std(model.anim_input_std).to(d)
+        in_std = safe_std(model.anim_input_std).to(d)
         out_mean, out_std = model.anim_output_mean.to(d), model.anim_output_std.to(d)
         w_inp, b_inp = dec.inp.weight.to(d), dec.inp.bias.to(d)
         w_ih0, b_ih0 = gru.weight_ih_l0.to(d), gru.bias_ih_l0.to(d)
@@ -264,6 +265,6 @@ def _to_root(target: np.ndarray, rpos: np.ndarray, yaw: np.ndarray) -> np.ndarra
 
 
 def _root_step(rpos: np.ndarray, yaw: np.ndarray, vel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """`zeggs.integrate_root` in numpy: vel (B, 6) = root_vel | root_vrt, in the previous root's space."""
+    """`character.advance_root` in float64 numpy: vel (B, 6) = root_vel | root_vrt, in the previous root's space."""
     new_pos = rpos + _rotate_yaw(np.cos(yaw), np.sin(yaw), vel[:, :3] * dt)
     return new_pos, yaw + vel[:, 4] * dt

@@ -34,7 +34,7 @@ from pipeline.generation.decoder import FusedDecoder, _gru_cell, _root_step, _to
     speech_context
 from pipeline.generation.style import transition_schedule
 from pipeline.numerics import PCA
-from pipeline.model.zeggs import yaw_of
+from pipeline.model.character import yaw_of
 from pipeline.motion.features import decode
 from pipeline.motion.torch_rotations import quat_from_yaw
 

@@ -15,7 +15,9 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from pipeline.model.character import rotate_yaw_xz, safe_std, yaw_of
 from pipeline.model.generator import StepWeight
+from pipeline.motion.torch_rotations import quat_from_yaw
 
 
 def _gru_update(gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor, hidden: int) -> torch.Tensor:
@@ -27,15 +29,9 @@ def _gru_update(gi: torch.Tensor, gh: torch.Tensor, h: torch.Tensor, hidden: int
     return torch.lerp(n, h, z)  # (1 - z) n + z h
 
 
-def _rotate_yaw(cos: torch.Tensor, sin: torch.Tensor, x: torch.Tensor, z: torch.Tensor):
-    """The x and z components of a vector rotated about +y (y is unchanged)."""
-    return cos * x + sin * z, cos * z - sin * x
-
-
 def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor,
                   root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
     """`ZeroEGGS.unroll` with the same arguments and outputs, computed through the folded weights."""
-    from pipeline.model.zeggs import _safe_std, quat_from_yaw, yaw_of  # zeggs imports this module
 
     batch, frames, _ = speech.shape
     if style.dim() == 2:
@@ -52,7 +48,7 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
                              lay.root_vrt.start + 1], device=device)  # velocity xyz, yaw rate
 
     with torch.autocast(device.type, enabled=False):  # the fold itself in fp32
-        in_mean, in_std = model.anim_input_mean, _safe_std(model.anim_input_std)
+        in_mean, in_std = model.anim_input_mean, safe_std(model.anim_input_std)
         out_mean, out_std = model.anim_output_mean, model.anim_output_std
         w_o, b_o = dec.out.weight.to(f32), dec.out.bias.to(f32)
         w_ih0 = gru.weight_ih_l0
@@ -90,7 +86,7 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
     cos, sin = torch.cos(yaw), torch.sin(yaw)
     rx, ry, rz = root_pos.unbind(-1)
     tx, ty, tz = gaze_target.unbind(-1)
-    gx, gz = _rotate_yaw(cos, -sin, tx - rx, tz - rz)
+    gx, gz = rotate_yaw_xz(cos, -sin, tx - rx, tz - rz)
     pose_in0 = (torch.cat([first_pose, torch.stack([gx, ty - ry, gz], -1)], dim=-1) - in_mean) / in_std
     with torch.autocast(device.type, enabled=False):
         pre_first = pose_in0 @ w_pose.T
@@ -115,11 +111,11 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
         else:  # the root of frame i - 1 from its output velocities, then the gaze it sees
             if root_skip is not None:
                 vel = vel + root_skip[i - 1]
-            dx, dz = _rotate_yaw(cos, sin, vel[:, 0] * dt, vel[:, 2] * dt)
+            dx, dz = rotate_yaw_xz(cos, sin, vel[:, 0] * dt, vel[:, 2] * dt)
             rx, ry, rz, yaw = rx + dx, ry + vel[:, 1] * dt, rz + dz, yaw + vel[:, 3] * dt
             cos, sin = torch.cos(yaw), torch.sin(yaw)
             rx_seq.append(rx), ry_seq.append(ry), rz_seq.append(rz), yaw_seq.append(yaw)
-            gx, gz = _rotate_yaw(cos, -sin, tx - rx, tz - rz)
+            gx, gz = rotate_yaw_xz(cos, -sin, tx - rx, tz - rz)
             pre = torch.addmm(m + pc[i], torch.stack([gx, ty - ry, gz], -1), w_gaze_t)
         pre_a, gi = pre.split((H, H3), dim=-1)
         gi = lin_a(F.elu(pre_a)).to(f32) + gi
@@ -139,7 +135,7 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
             out = out + style[:, 1:].to(f32) @ skip.T
         poses = torch.cat([first_pose[:, None], out * out_std + out_mean], dim=1)
         vel = (out[:, -1, root_idx]) * out_std[root_idx] + out_mean[root_idx]   # the last frame's root step
-        dx, dz = _rotate_yaw(cos, sin, vel[:, 0] * dt, vel[:, 2] * dt)
+        dx, dz = rotate_yaw_xz(cos, sin, vel[:, 0] * dt, vel[:, 2] * dt)
         rx_seq.append(rx + dx), ry_seq.append(ry + vel[:, 1] * dt), rz_seq.append(rz + dz)
         yaw_seq.append(yaw + vel[:, 3] * dt)
     else:

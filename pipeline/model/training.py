@@ -35,7 +35,8 @@ from pipeline.generation.checkpoint import read_checkpoint, save_checkpoint
 from pipeline.io import atomic_path
 from pipeline.model.losses import (OUTPUT_BLOCKS, STD_MATCH_REDUCE, TERMS, ancestor_matrix, kl_divergence,
                                    kl_weight, reconstruction_terms, std_match, total_loss)
-from pipeline.model.zeggs import ZeroEGGS, build_model, root_trajectory
+from pipeline.model.character import root_trajectory
+from pipeline.model.zeggs import ZeroEGGS, build_model
 
 log = logging.getLogger(__name__)
 

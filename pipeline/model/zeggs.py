@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 from torch import nn
 
 from pipeline.errors import UserError
+from pipeline.model.character import advance_root, rotate_yaw, safe_std, yaw_of
 from pipeline.model.folded import folded_unroll
 from pipeline.model.generator import GestureGenerator
 from pipeline.model.speech_encoder import SpeechEncoder
@@ -37,51 +38,6 @@ class PoseLayout:
         self.output_dim = features.output_dim(n_joints)
         for name, sl in features.block_slices(n_joints).items():
             setattr(self, name, sl)
-
-
-def yaw_of(root_rot: torch.Tensor) -> torch.Tensor:
-    """Heading angle (radians about +y) of root rotations (..., 4); any tilt is ignored."""
-    return 2.0 * torch.atan2(root_rot[..., 2], root_rot[..., 0])
-
-
-def rotate_yaw(cos: torch.Tensor, sin: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors (..., 3) about +y by the angle whose cosine and sine are given (shape (...))."""
-    x, y, z = v.unbind(-1)
-    return torch.stack([cos * x + sin * z, y, cos * z - sin * x], dim=-1)
-
-
-def integrate_root(root_pos: torch.Tensor, root_rot: torch.Tensor, root_vel: torch.Tensor,
-                   root_vrt: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Advance the root one frame; the velocities are expressed in the previous frame's root space.
-
-    The character root turns about the vertical only (it is a ground projection, docs/features.md), so
-    its rotation advances by the yaw rate root_vrt[..., 1] (tilt components are ignored, as in
-    `pipeline.motion.features.integrate_root`).
-    """
-    yaw = yaw_of(root_rot)
-    new_pos = root_pos + rotate_yaw(torch.cos(yaw), torch.sin(yaw), root_vel * dt)
-    return new_pos, quat_from_yaw(yaw + root_vrt[..., 1] * dt)
-
-
-def root_trajectory(root_pos: torch.Tensor, root_rot: torch.Tensor, root_vel: torch.Tensor,
-                    root_vrt: torch.Tensor, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Whole root track (B, T, 3), (B, T, 4) from frame-0 root and known velocities (B, T, 3), vectorised."""
-    yaw = yaw_of(root_rot)[:, None] + torch.cat(
-        [torch.zeros_like(root_vrt[:, :1, 1]), torch.cumsum(root_vrt[:, 1:, 1] * dt, dim=1)], dim=1)
-    disp = rotate_yaw(torch.cos(yaw[:, :-1]), torch.sin(yaw[:, :-1]), root_vel[:, 1:] * dt)
-    pos = torch.cat([root_pos[:, None], root_pos[:, None] + torch.cumsum(disp, dim=1)], dim=1)
-    return pos, quat_from_yaw(yaw)
-
-
-def gaze_in_root_space(target: torch.Tensor, root_pos: torch.Tensor, root_rot: torch.Tensor) -> torch.Tensor:
-    """The world-space target facing point expressed in the (yaw-only) root frame."""
-    yaw = yaw_of(root_rot)
-    return rotate_yaw(torch.cos(yaw), -torch.sin(yaw), target - root_pos)
-
-
-def _safe_std(std: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
-    """Constant dimensions (std 0) are divided by 1 instead."""
-    return torch.where(std.abs() < eps, torch.ones_like(std), std)
 
 
 class ZeroEGGS(nn.Module):
@@ -133,18 +89,18 @@ class ZeroEGGS(nn.Module):
 
     def normalize_input(self, anim: torch.Tensor) -> torch.Tensor:
         """Normalise raw decoder/style input frames (..., 15J+9)."""
-        return (anim - self.anim_input_mean) / _safe_std(self.anim_input_std)
+        return (anim - self.anim_input_mean) / safe_std(self.anim_input_std)
 
     def encode_speech(self, audio: torch.Tensor) -> torch.Tensor:
         """Raw audio features (B, T, 81) -> speech embeddings (B, T, D_s)."""
-        return self.speech_encoder((audio - self.audio_input_mean) / _safe_std(self.audio_input_std))
+        return self.speech_encoder((audio - self.audio_input_mean) / safe_std(self.audio_input_std))
 
     def encode_style(self, anim: torch.Tensor,
                      lengths: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Raw style example frames (B, M, 15J+9) -> mu, logvar; the gaze block is zeroed (not a style cue),
         after or before normalisation as `model.style.gaze_zero` says."""
         # One pass over the (wide) example: x = anim * scale + shift, normalising and zeroing the gaze block.
-        scale = 1.0 / _safe_std(self.anim_input_std)
+        scale = 1.0 / safe_std(self.anim_input_std)
         shift = -self.anim_input_mean * scale  # "raw": the gaze block is (0 - mean) / std
         scale = torch.cat([scale[: self.layout.output_dim], torch.zeros_like(scale[self.layout.gaze])])
         if self.gaze_zero != "raw":
@@ -164,7 +120,7 @@ class ZeroEGGS(nn.Module):
         lay, dt = self.layout, self.dt
         dec = self.generator.decoder
         prep = dec.prepare(torch.cat([speech, style], dim=-1))
-        in_mean, in_scale = self.anim_input_mean, 1.0 / _safe_std(self.anim_input_std)
+        in_mean, in_scale = self.anim_input_mean, 1.0 / safe_std(self.anim_input_std)
         out_mean, out_std = self.anim_output_mean, self.anim_output_std
         vel_mean, vel_std = out_mean[lay.root_vel], out_std[lay.root_vel]
         yaw_mean, yaw_std = out_mean[lay.root_vrt][1], out_std[lay.root_vrt][1]
@@ -184,8 +140,8 @@ class ZeroEGGS(nn.Module):
             out = out.float()  # the character state stays fp32 under bf16 autocast
             outs.append(out)
             pose = out * out_std + out_mean
-            rpos = rpos + rotate_yaw(cos, sin, (out[:, lay.root_vel] * vel_std + vel_mean) * dt)
-            yaw = yaw + (out[:, lay.root_vrt][:, 1] * yaw_std + yaw_mean) * dt
+            rpos, yaw = advance_root(rpos, yaw, cos, sin, out[:, lay.root_vel] * vel_std + vel_mean,
+                                     out[:, lay.root_vrt][:, 1] * yaw_std + yaw_mean, dt)
             cos, sin = torch.cos(yaw), torch.sin(yaw)
             rpos_seq.append(rpos)
             yaw_seq.append(yaw)

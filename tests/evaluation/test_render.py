@@ -138,7 +138,7 @@ def test_side_by_side_panels_and_explicit_wav(clip: Path, tmp_path: Path) -> Non
     write_tone(wav, 3.0, freq=300.0)
     out = tmp_path / "sbs.mp4"
     R.render([clip, other, clip], out, wav=wav, labels=["ground truth", "generated", "mismatched"], fps=20,
-             seconds=1.5, height=200, gif=None)
+             seconds=1.5, height=200, gif=None, gif_fps=10.0, gif_width=480, gif_seconds=6.0)
     frame = iio.imread(out, index=10)
     assert frame.shape[0] == 200
     # Three panels of two views each: every sixth of the width holds a figure.

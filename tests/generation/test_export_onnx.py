@@ -11,7 +11,7 @@ import torch
 
 from pipeline import audio as audio_mod
 from pipeline.generation.style import load_example
-from pipeline.model.zeggs import yaw_of
+from pipeline.model.character import yaw_of
 
 ort = pytest.importorskip("onnxruntime")
 pytest.importorskip("onnxscript")

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from pipeline.config import compose
-from pipeline.model.zeggs import ZeroEGGS, build_model, integrate_root
+from pipeline.model.character import integrate_root
+from pipeline.model.zeggs import ZeroEGGS, build_model
 from pipeline.motion import features
 from pipeline.motion.torch_rotations import quat_inv, quat_rotate
 
@@ -131,7 +132,7 @@ def test_configs_build_and_stats_shapes_are_checked(name):
 
 
 def test_vectorised_root_trajectory_equals_stepwise_integration():
-    from pipeline.model.zeggs import root_trajectory
+    from pipeline.model.character import root_trajectory
 
     g = torch.Generator().manual_seed(0)
     vel, vrt = torch.randn(2, 30, 3, generator=g) * 50, torch.randn(2, 30, 3, generator=g)

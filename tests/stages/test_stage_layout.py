@@ -28,9 +28,6 @@ LAZY_ALLOWED = {
     "pipeline/fuzz/targets.py",
     "pipeline/fuzz/corpus.py",
     "pipeline/fuzz/release.py",
-    # zeggs.py imports folded.py at the top; folded_unroll needs three zeggs helpers (the speed helper's files:
-    # move yaw_of/_safe_std to their own module when merging)
-    "pipeline/model/folded.py",
 }
 
 
