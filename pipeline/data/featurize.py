@@ -42,6 +42,7 @@ class Clip:
     audio: np.ndarray
     root_pos: np.ndarray
     root_rot: np.ndarray
+    stats: tuple["Moments", "Moments"] | None = None  # moments of a training clip's pose and speech frames
 
 
 def _base_name(take: str) -> str:
@@ -113,8 +114,19 @@ def take_clips(row: Mapping[str, Any], cfg: Mapping[str, Any]) -> list[Clip]:
 
 
 def _worker(args: tuple[dict[str, Any], dict[str, Any]]) -> list[Clip]:
+    """A take's clips, with the moments of each training clip (less `stats_trim` frames at each end).
+
+    The moments are taken here, in parallel, and only combined at the end: the statistics need no second
+    pass over the whole corpus in the main process.
+    """
     row, cfg = args
-    return take_clips(row, cfg)
+    trim = int(cfg["features"]["stats_trim"])
+    clips = take_clips(row, cfg)
+    for c in clips:
+        if c.meta["split"] == "train":
+            keep = slice(trim, max(trim, len(c.anim) - trim))
+            c.stats = (moments(c.anim[keep]), moments(c.audio[keep]))
+    return clips
 
 
 def frame_mask(clips: pd.DataFrame, total: int, trim: int, keep: np.ndarray) -> np.ndarray:
@@ -128,19 +140,48 @@ def frame_mask(clips: pd.DataFrame, total: int, trim: int, keep: np.ndarray) -> 
 AUDIO_STD_MODES = ("pooled", "per_dim")
 
 
-def _chunked_moments(x: np.ndarray, rows: np.ndarray, chunk: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-dimension mean and mean squared deviation over `rows`, two passes in float64 chunks.
+@dataclass(frozen=True)
+class Moments:
+    """Count, per-dimension mean and sum of squared deviations of a set of frames (float64)."""
+
+    n: int
+    mean: np.ndarray
+    m2: np.ndarray
+
+
+def moments(x: np.ndarray, chunk: int = 65536) -> Moments:
+    """Moments of the rows of `x`, two passes in float64 chunks of at most `chunk` rows.
 
     Chunking keeps memory at one chunk instead of a float64 copy of the corpus (9 GB for the full one).
     """
-    total = np.zeros(x.shape[1])
-    for i in range(0, len(rows), chunk):
-        total += x[rows[i:i + chunk]].sum(axis=0, dtype=np.float64)
-    mean = total / len(rows)
-    sq = np.zeros(x.shape[1])
-    for i in range(0, len(rows), chunk):
-        sq += np.square(x[rows[i:i + chunk]] - mean).sum(axis=0, dtype=np.float64)
-    return mean, sq / len(rows)
+    n = len(x)
+    mean = np.zeros(x.shape[1])
+    for i in range(0, n, chunk):
+        mean += x[i:i + chunk].sum(axis=0, dtype=np.float64)
+    mean /= max(n, 1)
+    m2 = np.zeros(x.shape[1])
+    for i in range(0, n, chunk):
+        m2 += np.square(x[i:i + chunk] - mean).sum(axis=0)
+    return Moments(n, mean, m2)
+
+
+def combine_moments(parts: list[Moments], dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-dimension mean and mean squared deviation of the union of `parts` (Chan et al.'s pairwise update)."""
+    parts = [m for m in parts if m.n > 0]
+    if not parts:
+        return np.zeros(dim), np.zeros(dim)
+    counts = np.array([m.n for m in parts], dtype=np.float64)
+    means = np.stack([m.mean for m in parts])
+    total = counts.sum()
+    mean = counts @ means / total
+    m2 = np.sum([m.m2 for m in parts], axis=0) + counts @ np.square(means - mean)
+    return mean, m2 / total
+
+
+def mask_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The [start, stop) runs of True in a boolean frame mask."""
+    edges = np.flatnonzero(np.diff(mask.astype(np.int8), prepend=0, append=0))
+    return list(zip(edges[0::2].tolist(), edges[1::2].tolist()))
 
 
 def _pooled_std(mean: np.ndarray, msd: np.ndarray) -> float:
@@ -158,7 +199,18 @@ def compute_stats(
     anim: np.ndarray, audio: np.ndarray, mask: np.ndarray, num_joints: int, eps: float = 1e-5,
     chunk: int = 65536, audio_std: str = "pooled",
 ) -> dict[str, np.ndarray]:
-    """Normalisation statistics over the masked frames (docs/features.md).
+    """Normalisation statistics over the masked frames (docs/features.md); see `stats_from_moments`."""
+    _check_audio_std(audio_std)
+    runs = mask_runs(mask)
+    return stats_from_moments([moments(anim[a:b], chunk) for a, b in runs],
+                              [moments(audio[a:b], chunk) for a, b in runs], num_joints, eps, audio_std)
+
+
+def stats_from_moments(
+    anim_parts: list[Moments], audio_parts: list[Moments], num_joints: int, eps: float = 1e-5,
+    audio_std: str = "pooled",
+) -> dict[str, np.ndarray]:
+    """Normalisation statistics from the moments of the training frames' pieces (docs/features.md).
 
     Input: per-dimension mean, one std per block over all of the block's values, centred on the block's
     overall mean: that is how the authors' released statistics are made (their lpos std equals the
@@ -168,18 +220,17 @@ def compute_stats(
     (what their speech encoder was trained with), with "per_dim" each bin's own std.
     """
     _check_audio_std(audio_std)
-    if not mask.any():
+    if not any(m.n for m in anim_parts):
         raise UserError("no training frames to compute normalisation statistics from")
-    rows = np.flatnonzero(mask)
-    in_mean, in_msd = _chunked_moments(anim, rows, chunk)
-    in_std = np.empty(anim.shape[1])
+    in_mean, in_msd = combine_moments(anim_parts, len(anim_parts[0].mean))
+    in_std = np.empty(len(in_mean))
     for sl in block_slices(num_joints).values():
         in_std[sl] = _pooled_std(in_mean[sl], in_msd[sl])
     out_dim = output_dim(num_joints)
     out_std = np.sqrt(in_msd[:out_dim])
-    a_mean, a_msd = _chunked_moments(audio, rows, chunk)
+    a_mean, a_msd = combine_moments(audio_parts, len(audio_parts[0].mean))
     if audio_std == "pooled":
-        a_std = np.full(audio.shape[1], _pooled_std(a_mean, a_msd))
+        a_std = np.full(len(a_mean), _pooled_std(a_mean, a_msd))
     else:
         a_std = np.sqrt(a_msd)
     return {
@@ -190,6 +241,21 @@ def compute_stats(
         "audio_input_mean": a_mean.astype(np.float32),
         "audio_input_std": np.where(a_std < eps, 1.0, a_std).astype(np.float32),
     }
+
+
+def save_rows(path: Path, parts: list[np.ndarray]) -> None:
+    """Write the row-wise concatenation of `parts` as one .npy file (the bytes np.save writes), filled in place.
+
+    The concatenated copy of the 4.4-GB full-corpus pose table is never made: one copy instead of two.
+    """
+    out = np.lib.format.open_memmap(path, mode="w+", dtype=parts[0].dtype,
+                                    shape=(sum(len(p) for p in parts), *parts[0].shape[1:]))
+    at = 0
+    for p in parts:
+        out[at:at + len(p)] = p
+        at += len(p)
+    out.flush()
+    del out
 
 
 def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.DataFrame:
@@ -222,15 +288,12 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     table = pd.DataFrame([c.meta for c in clips])
     table["start"], table["stop"] = starts[:-1], starts[1:]
     table = table[CLIP_COLUMNS]
-    anim = np.concatenate([c.anim for c in clips])
-    speech = np.concatenate([c.audio for c in clips])
-    trim = int(cfg["features"]["stats_trim"])
-    stats = compute_stats(anim, speech, frame_mask(table, len(anim), trim, (table["split"] == "train").to_numpy()),
-                          num_joints, audio_std=audio_std)
+    parts = [c.stats for c in clips if c.stats is not None]
+    stats = stats_from_moments([a for a, _ in parts], [b for _, b in parts], num_joints, audio_std=audio_std)
 
     with atomic_dir(out_dir) as tmp:
-        np.save(tmp / "anim.npy", anim)
-        np.save(tmp / "audio.npy", speech)
+        save_rows(tmp / "anim.npy", [c.anim for c in clips])
+        save_rows(tmp / "audio.npy", [c.audio for c in clips])
         np.save(tmp / "root_pos.npy", np.concatenate([c.root_pos for c in clips]))
         np.save(tmp / "root_rot.npy", np.concatenate([c.root_rot for c in clips]))
         table.to_csv(tmp / "clips.csv", index=False)
@@ -240,5 +303,5 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
             "blocks": {k: [v.start, v.stop] for k, v in block_slices(num_joints).items()},
         }, indent=1))
         np.savez(tmp / "stats.npz", **stats)
-    log.info("wrote %d clips, %d frames (%s) to %s", len(table), len(anim), ", ".join(BLOCKS), out_dir)
+    log.info("wrote %d clips, %d frames (%s) to %s", len(table), int(starts[-1]), ", ".join(BLOCKS), out_dir)
     return table

@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from pipeline.motion import rotations as rot
-from pipeline.motion.kinematics import fk
+from pipeline.motion.kinematics import fk_joints
 
 BLOCKS = ("root_vel", "root_vrt", "lpos", "ltxy", "lvel", "lvrt", "gaze")
 _FORWARD = np.array([0.0, 0.0, 1.0])
@@ -109,15 +109,16 @@ def extract(
         raise ValueError("feature extraction needs at least 4 frames")
     names = list(names)
     hips = int(np.flatnonzero(np.asarray(parents) < 0)[0])
-    gq, gp = fk(quats, positions, parents)
-    root_pos, root_rot = root_track(gq, gp, hips, names.index(spine_joint))
-    target = gaze_target(gq, root_pos, names.index(head_joint), gaze_distance) if gaze is None else np.asarray(gaze)
+    # Only the hips, spine and head enter the features: their chains, not the whole hierarchy.
+    gq, gp = fk_joints(quats, positions, parents, [hips, names.index(spine_joint), names.index(head_joint)])
+    root_pos, root_rot = root_track(gq, gp, 0, 1)
+    target = gaze_target(gq, root_pos, 2, gaze_distance) if gaze is None else np.asarray(gaze)
 
     inv_root = rot.quat_inv(root_rot)
     lrot = np.array(quats, dtype=np.float64, copy=True)
     lpos = np.array(positions, dtype=np.float64, copy=True)
-    lrot[:, hips] = rot.quat_mul(inv_root, gq[:, hips])
-    lpos[:, hips] = rot.quat_rotate(inv_root, gp[:, hips] - root_pos)
+    lrot[:, hips] = rot.quat_mul(inv_root, gq[:, 0])
+    lpos[:, hips] = rot.quat_rotate(inv_root, gp[:, 0] - root_pos)
     lrot = rot.quat_unroll(lrot, axis=0)
 
     frames = quats.shape[0]

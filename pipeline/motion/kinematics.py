@@ -24,6 +24,31 @@ def fk(local_quats: np.ndarray, local_pos: np.ndarray, parents: Sequence[int]) -
     return gq, gp
 
 
+def fk_joints(
+    local_quats: np.ndarray, local_pos: np.ndarray, parents: Sequence[int], joints: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Global rotations (..., K, 4) and positions (..., K, 3) of `joints` alone, composing only their ancestors.
+
+    The same per-joint arithmetic as `fk`, so equal to its columns to the bit; feature extraction needs three
+    joints of 75.
+    """
+    needed: set[int] = set()
+    for j in joints:
+        while j >= 0 and j not in needed:
+            needed.add(j)
+            j = parents[j]
+    gq: dict[int, np.ndarray] = {}
+    gp: dict[int, np.ndarray] = {}
+    for j in sorted(needed):
+        p = parents[j]
+        if p < 0:
+            gq[j], gp[j] = local_quats[..., j, :], local_pos[..., j, :]
+        else:
+            gq[j] = rot.quat_mul(gq[p], local_quats[..., j, :])
+            gp[j] = gp[p] + rot.quat_rotate(gq[p], local_pos[..., j, :])
+    return np.stack([gq[j] for j in joints], axis=-2), np.stack([gp[j] for j in joints], axis=-2)
+
+
 def depth_levels(parents: Sequence[int]) -> list[list[int]]:
     """Joints grouped by depth in the hierarchy (roots first); every parent sits in the previous group."""
     depth: list[int] = []

@@ -124,6 +124,25 @@ def test_missing_manifest_is_a_one_line_error(tmp_path) -> None:
     assert not (tmp_path / "data" / "processed" / "features").exists()
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_moments_of_pieces_combine_to_the_whole(seed: int) -> None:
+    """Per-clip moments (taken in the workers) combine to the mean and variance of all frames together."""
+    rng = np.random.default_rng(seed)
+    pieces = [rng.normal(rng.normal(0, 50), rng.uniform(0.1, 10), (int(rng.integers(0, 300)), 7)).astype(np.float32)
+              for _ in range(int(rng.integers(1, 9)))]
+    pieces.append(rng.normal(3, 1, (5, 7)).astype(np.float32))
+    whole = np.concatenate(pieces).astype(np.float64)
+    mean, msd = featurize.combine_moments([featurize.moments(p, chunk=64) for p in pieces], 7)
+    np.testing.assert_allclose(mean, whole.mean(0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(msd, whole.var(0), rtol=1e-10)
+
+
+def test_mask_runs() -> None:
+    mask = np.array([1, 1, 0, 0, 1, 0, 1, 1, 1], bool)
+    assert featurize.mask_runs(mask) == [(0, 2), (4, 5), (6, 9)]
+    assert featurize.mask_runs(np.zeros(3, bool)) == []
+
+
 @pytest.mark.parametrize("mode", ["pooled", "per_dim"])
 def test_audio_std_modes(mode: str) -> None:
     rng = np.random.default_rng(3)
@@ -189,3 +208,11 @@ def test_release_mirror_take_and_own_offsets_are_used(tmp_path) -> None:
     lpos = block_slices(len(NAMES))["lpos"]
     diff = anim[o.start:o.stop, lpos] - anim[a.start:a.stop, lpos]
     assert np.abs(diff).max() > 0.3  # the LeftHand's own offset moved its local position
+
+
+def test_save_rows_writes_the_bytes_of_np_save(tmp_path) -> None:
+    rng = np.random.default_rng(0)
+    parts = [rng.normal(size=(n, 5)).astype(np.float32) for n in (3, 0, 7, 1)]
+    featurize.save_rows(tmp_path / "a.npy", parts)
+    np.save(tmp_path / "b.npy", np.concatenate(parts))
+    assert (tmp_path / "a.npy").read_bytes() == (tmp_path / "b.npy").read_bytes()

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.motion import rotations as R
-from pipeline.motion.kinematics import fk, fk_torch
+from pipeline.motion.kinematics import fk, fk_joints, fk_torch
 from pipeline.motion.mirror import mirror
 from pipeline.motion.skeleton import Skeleton, mirror_indices
 
@@ -78,3 +78,17 @@ def test_mirrored_fk_is_reflected_fk_of_swapped_joints(seed: int) -> None:
     _, gm = fk(mq, mp, PARENTS)
     swap = Skeleton(NAMES, PARENTS, pos[0]).mirror_indices()
     np.testing.assert_allclose(gm, gp[:, swap] * np.array([-1.0, 1.0, 1.0]), atol=1e-9)
+
+
+def test_fk_joints_are_the_columns_of_fk_to_the_bit() -> None:
+    """The chain-only FK that feature extraction uses equals full FK's columns exactly (75-joint skeleton)."""
+    from pipeline.data.zeggs_skeleton import zeggs_skeleton
+
+    skel = zeggs_skeleton()
+    rng = np.random.default_rng(3)
+    quats = R.quat_normalize(rng.normal(size=(40, len(skel.parents), 4)))
+    pos = rng.normal(scale=10.0, size=(40, len(skel.parents), 3))
+    joints = [skel.names.index(n) for n in ("Head", "Hips", "RightHandIndex3", "Spine2")]
+    gq, gp = fk(quats, pos, skel.parents)
+    sq, sp = fk_joints(quats, pos, skel.parents, joints)
+    assert np.array_equal(sq, gq[:, joints]) and np.array_equal(sp, gp[:, joints])
