@@ -5,7 +5,7 @@ Every threshold is a parameter; `conf/evaluate/default.yaml` mirrors the default
 """
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 from scipy import linalg
@@ -71,7 +71,7 @@ def sliding_windows(x: np.ndarray, length: int, stride: int) -> np.ndarray:
     return np.moveaxis(view, -1, 1)
 
 
-def raw_window_features(clips: Sequence[np.ndarray], mean: np.ndarray, std: np.ndarray, pca: PCA,
+def raw_window_features(clips: Iterable[np.ndarray], mean: np.ndarray, std: np.ndarray, pca: PCA,
                         length: int = 30, stride: int = 10) -> np.ndarray:
     """Flattened windows (N, length * (k + 1)) of normalised, PCA-projected per-frame features of all clips."""
     out = [sliding_windows(pca.coordinates(normalise(c, mean, std)), length, stride) for c in clips]
@@ -79,7 +79,7 @@ def raw_window_features(clips: Sequence[np.ndarray], mean: np.ndarray, std: np.n
     return np.concatenate(out, axis=0) if out else np.empty((0, 0))
 
 
-def fd_raw(generated: Sequence[np.ndarray], reference: Sequence[np.ndarray], mean: np.ndarray, std: np.ndarray,
+def fd_raw(generated: Iterable[np.ndarray], reference: Sequence[np.ndarray], mean: np.ndarray, std: np.ndarray,
            length: int = 30, stride: int = 10, frame_components: int = 16) -> float:
     """FD between windows of raw normalised features (e.g. the pose state y) of generated and reference clips.
 
@@ -281,7 +281,12 @@ def diversity(samples: np.ndarray) -> float:
     if x.shape[0] < 2:
         raise ValueError("diversity needs at least two samples")
     i, j = np.triu_indices(x.shape[0], k=1)
-    return float(np.linalg.norm(x[i] - x[j], axis=-1).mean())
+    # One pair at a time into the (pairs, ...) array of distances, then one mean over it: the same numbers as
+    # norm(x[i] - x[j]) at once, without its copies (19 full-corpus takes: 171 pairs, 7 GB).
+    dist = np.empty((len(i),) + x.shape[1:-1])
+    for k, (a, b) in enumerate(zip(i, j)):
+        dist[k] = np.linalg.norm(x[a] - x[b], axis=-1)
+    return float(dist.mean())
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -45,7 +45,7 @@ def shift_frames(n_frames: int, fps: float, min_shift_s: float) -> np.ndarray:
 
 
 def shifted_beat_align(beats: np.ndarray, onsets: np.ndarray, n_frames: int, fps: float, sigma: float,
-                       min_shift_s: float) -> float:
+                       min_shift_s: float, block_elems: int = 8_000_000) -> float:
     """Mean over circular shifts of the onsets (number and spacing kept) of the beat alignment score.
 
     NaN when there is no beat, no onset or no admissible shift (undefined, not zero).
@@ -56,7 +56,12 @@ def shifted_beat_align(beats: np.ndarray, onsets: np.ndarray, n_frames: int, fps
     if m.size == 0 or a.size == 0 or shifts.size == 0:
         return float("nan")
     moved = np.mod(a[None, :] + shifts[:, None], float(n_frames))             # (S, A)
-    d2 = np.min((m[None, :, None] - moved[:, None, :]) ** 2, axis=2)          # (S, B)
+    # Shifts in blocks of about `block_elems` distances: the (S, B, A) array at once grows with the cube of the clip
+    # length (12 GB for a 144-s take of the full corpus).
+    d2 = np.empty((shifts.size, m.size))                                      # (S, B)
+    block = max(1, block_elems // (m.size * a.size))
+    for i in range(0, shifts.size, block):
+        d2[i:i + block] = np.min((m[None, :, None] - moved[i:i + block, None, :]) ** 2, axis=2)
     return float(np.mean(np.exp(-d2 / (2.0 * sigma**2))))
 
 

@@ -41,8 +41,11 @@ def segments(m: Motion, length: int) -> list[Motion]:
 
 def varying_dims(clips: Sequence[np.ndarray], tol: float = 1e-9) -> np.ndarray:
     """Columns that are not one constant over every frame of every clip (e.g. bone-length lpos)."""
-    x = np.concatenate(list(clips), axis=0)
-    return np.flatnonzero(np.ptp(x, axis=0) > tol)
+    # Per-clip extremes, not the ptp of one concatenation: the same numbers without a copy of every pose
+    # (7 GB for the full corpus's held-out set, which ran a 24-GB machine out of memory).
+    hi = np.max([c.max(axis=0) for c in clips], axis=0)
+    lo = np.min([c.min(axis=0) for c in clips], axis=0)
+    return np.flatnonzero(hi - lo > tol)
 
 
 def fd_raw(gen: Sequence[Motion], ref: Sequence[Motion], mean: np.ndarray, std: np.ndarray,
@@ -53,7 +56,8 @@ def fd_raw(gen: Sequence[Motion], ref: Sequence[Motion], mean: np.ndarray, std: 
     distance (nor to the reference's principal axes), but they triple the cost of the eigen-decompositions.
     """
     keep = varying_dims([g.pose for g in gen] + [r.pose for r in ref])
-    return M.fd_raw([g.pose[:, keep] for g in gen], [r.pose[:, keep] for r in ref], mean[keep], std[keep],
+    # The generated clips' columns are taken one clip at a time, as fd_raw reads them (no copy of the whole set).
+    return M.fd_raw((g.pose[:, keep] for g in gen), [r.pose[:, keep] for r in ref], mean[keep], std[keep],
                     length=int(cfg["window"]), stride=int(cfg["stride"]),
                     frame_components=int(cfg["frame_components"]))
 

@@ -229,6 +229,12 @@ def test_foot_sliding_counts_only_grounded_frames() -> None:
     assert math.isnan(M.foot_sliding(lift, np.array([0]), DT, contact_vspeed=5.0))
 
 
+def test_diversity_pair_by_pair_is_the_all_pairs_formula() -> None:
+    x = np.random.default_rng(4).normal(size=(7, 40, 5, 3))
+    i, j = np.triu_indices(7, k=1)
+    assert M.diversity(x) == float(np.linalg.norm(x[i] - x[j], axis=-1).mean())
+
+
 def test_diversity_known_geometry() -> None:
     base = np.zeros((50, 4, 3))
     two = np.stack([base, base + [3.0, 4.0, 0.0]])

@@ -26,6 +26,16 @@ def test_shifted_baseline_is_the_mean_over_every_circular_shift() -> None:
     assert RS.shift_frames(n, fps, 0.5)[[0, -1]].tolist() == [30, 270]
 
 
+def test_shifted_baseline_in_blocks_is_the_same_number() -> None:
+    """Blocks of shifts (what keeps a 144-s take in memory) give the one-array result to the bit."""
+    rng = np.random.default_rng(2)
+    n = 400
+    onsets, beats = np.sort(rng.uniform(0, n, 31)), np.sort(rng.uniform(0, n, 17))
+    whole = RS.shifted_beat_align(beats, onsets, n, 60.0, 3.0, 0.5, block_elems=10**9)
+    assert RS.shifted_beat_align(beats, onsets, n, 60.0, 3.0, 0.5, block_elems=17 * 31 * 7) == whole
+    assert RS.shifted_beat_align(beats, onsets, n, 60.0, 3.0, 0.5, block_elems=1) == whole
+
+
 def test_shift_breaks_timing_only() -> None:
     # Beats on irregular onsets: perfect when matched, far lower shifted; same number and spacing of onsets.
     rng = np.random.default_rng(1)
