@@ -595,6 +595,7 @@ model:
     init_hidden_dim: 192
     zero_init_output: true
     style_skip: true
+    posture_anchor: true
 train:
   features_dir: data/processed/features
   out_dir: models

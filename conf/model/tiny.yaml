@@ -30,3 +30,8 @@ generator:
   # (Oration) got the hand height of the highest training style at most (125 cm against 127.5), although
   # its embedding reads out higher (136.5 cm); with it, 130.8 cm (a 600-iteration no_oration run).
   style_skip: true
+  # Not in the paper: the decoder works on poses less the style example's mean posture (lpos, ltxy) and adds
+  # it back to its output (`ZeroEGGS.posture_offset`), so an unseen style's posture comes from its example.
+  # Measured in a 600-iteration no_oration run: Oration's hands 170.5 cm against 171.5 ground truth (128.8
+  # without), seed diversity 0.87 against 3.5 (README, issue 17).
+  posture_anchor: true

@@ -21,4 +21,5 @@ generator:
   layers: 2
   init_hidden_dim: 1024  # hidden-state initialiser
   style_skip: false    # the paper's decoder (see conf/model/tiny.yaml)
+  posture_anchor: false   # the paper's decoder works relative to the training mean (see conf/model/tiny.yaml)
   zero_init_output: false   # PyTorch default init, as the authors

@@ -5,7 +5,7 @@
 Writes four graphs, each taking and giving raw (unnormalised) features, the normalisation being inside:
 
 - speech_encoder.onnx: audio_features (B, T, 81) -> speech (B, T, D_s)
-- style_encoder.onnx:  style_anim (B, M, 15J+9) -> mu, logvar (B, D_e)
+- style_encoder.onnx:  style_anim (B, M, 15J+9) -> mu, logvar (B, D_e), posture_offset (B, Y)
 - decoder_init.onnx:   first_pose (B, Y), root_pos (B, 3), yaw (B,), gaze_target (B, 3), style (B, D_e) -> state
 - decoder_step.onnx:   pose, root_pos, yaw, gaze_target, speech (B, D_s), style, state (L, B, H)
                        -> next pose, root_pos, yaw, state (one frame of `ZeroEGGS.unroll`)
@@ -58,14 +58,19 @@ class SpeechEncoderGraph(nn.Module):
 
 
 class StyleEncoderGraph(nn.Module):
-    """Raw style example frames -> posterior mu, logvar."""
+    """Raw style example frames -> posterior mu, logvar and the posture offset (zero unless posture_anchor)."""
 
     def __init__(self, model: ZeroEGGS) -> None:
         super().__init__()
         self.model = model
 
-    def forward(self, style_anim: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.model.encode_style(style_anim)
+    def forward(self, style_anim: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        mu, logvar = self.model.encode_style(style_anim)
+        if self.model.posture_anchor:
+            offset = self.model.posture_offset(style_anim)
+        else:
+            offset = style_anim[:, 0, : self.model.layout.output_dim] * 0.0
+        return mu, logvar, offset
 
 
 def _pose_input(model: ZeroEGGS, pose: torch.Tensor, root_pos: torch.Tensor, yaw: torch.Tensor,
@@ -122,7 +127,7 @@ def _graphs(model: ZeroEGGS) -> dict[str, tuple[nn.Module, tuple, list[str], lis
         "speech_encoder": (SpeechEncoderGraph(model), (torch.zeros(1, 64, audio_dim),), ["audio_features"],
                            ["speech"], {"audio_features": {0: b, 1: frames}}),
         "style_encoder": (StyleEncoderGraph(model), (torch.zeros(1, 64, lay.input_dim),), ["style_anim"],
-                          ["mu", "logvar"], {"style_anim": {0: b, 1: style_frames}}),
+                          ["mu", "logvar", "posture_offset"], {"style_anim": {0: b, 1: style_frames}}),
         "decoder_init": (DecoderInitGraph(model), tuple(x[k] for k in ("pose", "root_pos", "yaw", "gaze_target",
                                                                         "style")),
                          init_in, ["state"], {k: {0: b} for k in init_in}),
@@ -191,7 +196,10 @@ def sidecar(loaded: Loaded, audio_cfg: Any, features_cfg: Any, opset: int, fps: 
                      "offsets": np.asarray(sk.offsets, float).tolist(), "hips": hips},
         "model": {"style_dim": model.style_dim, "speech_dim": model.speech_encoder.proj.out_features,
                   "hidden": model.generator.decoder.hidden_dim, "layers": model.generator.decoder.layers,
-                  "config": loaded.model_cfg},
+                  "config": loaded.model_cfg, "posture_anchor": bool(model.posture_anchor),
+                  "posture_anchor_note": "when true, run the decoder graphs on poses less the style encoder's "
+                                         "posture_offset (first_pose - offset in, the fed-back pose as it comes out) "
+                                         "and add the offset to every pose shown; when false the offset is 0"},
         "normalisation": {k: getattr(model, k).tolist() for k in STAT_KEYS},
         "normalisation_note": "already applied inside the graphs (inputs and outputs are raw); listed for reference",
     }

@@ -139,7 +139,12 @@ class Generator:
             ex = self.example(path, frames)
             mu, logvar = encode_examples(self.model, [ex.anim])
             rng = "" if ex.frames == (0, ex.bvh.n_frames) else f"[{ex.frames[0]}:{ex.frames[1]}]"
-            return Posterior(mu[0], logvar[0], f"{path}{rng}", ex)
+            offset = None
+            if self.model.posture_anchor:
+                with torch.inference_mode():
+                    frames_in = torch.as_tensor(np.asarray(ex.anim, np.float32))[None]
+                    offset = self.model.posture_offset(frames_in)[0].numpy()
+            return Posterior(mu[0], logvar[0], f"{path}{rng}", ex, offset)
         if path.suffix.lower() == ".npy":
             if not path.is_file():
                 raise UserError("style embedding file not found", path)
@@ -240,9 +245,24 @@ class Generator:
 
     # ------------------------------------------------------------------------------------------ generate
 
+    def offset_track(self, posteriors: Sequence[Posterior], n_frames: int, weights: Sequence[float] | None = None,
+                     transitions: Sequence[float] | None = None, blend_seconds: float = 1.0) -> np.ndarray | None:
+        """The posture offset of a posture_anchor model, blended and sequenced as `style_track` does the
+        embeddings: (Y,) or (T, Y); None for other models. A style without an example clip offsets by 0."""
+        if not self.model.posture_anchor:
+            return None
+        y = self.model.layout.output_dim
+        offsets = np.stack([np.zeros(y, np.float32) if p.offset is None else p.offset for p in posteriors])
+        if transitions:
+            starts = [int(round(float(s) * self.fps)) for s in transitions]
+            track = transition_schedule(offsets, starts, n_frames, int(round(blend_seconds * self.fps)))
+            return track.astype(np.float32)
+        return offsets[0] if len(offsets) == 1 else blend(offsets, weights)
+
     def run(self, speech: np.ndarray, style: np.ndarray, first_pose: np.ndarray,
-            gaze_target: np.ndarray | None = None) -> list[dict[str, np.ndarray]]:
-        """The network on a batch: speech (B, T, 81), style (B, D) or (B, T, D), first pose (B, Y), raw.
+            gaze_target: np.ndarray | None = None, offset: np.ndarray | None = None) -> list[dict[str, np.ndarray]]:
+        """The network on a batch: speech (B, T, 81), style (B, D) or (B, T, D), first pose (B, Y), raw;
+        `offset` (posture_anchor models): the posture offset (Y,) or per frame (T, Y), none if None.
 
         Every take starts at the origin facing +z, gazing at `gaze_target` ((3,) or (B, 3), world = start
         root space), or at a point `features.gaze_distance` straight ahead (global +z) when it is None.
@@ -256,8 +276,15 @@ class Generator:
             gaze[:, 2] = float(self.cfg.features.gaze_distance)
         else:
             gaze = torch.tensor(np.broadcast_to(gaze_target, (batch, 3)), dtype=torch.float32)
+        start = torch.tensor(first_pose, dtype=torch.float32)
+        if offset is not None:
+            offset = torch.as_tensor(np.asarray(offset, np.float32))
+            per_frame = offset if offset.dim() == 2 else offset[None]
+            start = start - per_frame[0]
         out = self.decoder.run(torch.tensor(speech, dtype=torch.float32), torch.tensor(style, dtype=torch.float32),
-                               torch.tensor(first_pose, dtype=torch.float32), root_pos, root_rot, gaze)
+                               start, root_pos, root_rot, gaze)
+        if offset is not None:
+            out["pose"] = out["pose"] + per_frame
         return [{k: v[b].numpy() for k, v in out.items()} for b in range(batch)]
 
     def generate(self, audio: str | Path | np.ndarray, style: object, *, frames: object = None,
@@ -297,8 +324,11 @@ class Generator:
                   for k in range(samples)]
         per_frame = any(t.ndim == 2 for t in tracks)
         style_batch = np.stack([np.broadcast_to(t, (n_frames, t.shape[-1])) if per_frame else t for t in tracks])
+        offset = self.offset_track(posteriors, n_frames, plain(weights if weights is not None else g.weights),
+                                   plain(transitions if transitions is not None else g.transitions),
+                                   float(g.blend_seconds if blend_seconds is None else blend_seconds))
         outs = self.run(np.broadcast_to(speech, (samples,) + speech.shape), style_batch,
-                        np.broadcast_to(pose0, (samples, len(pose0))), gaze)
+                        np.broadcast_to(pose0, (samples, len(pose0))), gaze, offset)
         template = next((p.example.bvh for p in posteriors if p.example is not None), None)
         lock = g.get("foot_lock")  # absent from configs written before it existed: off
         results = []

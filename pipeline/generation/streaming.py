@@ -344,9 +344,12 @@ class StyleSchedule:
     """The style of each frame: one embedding, or a sequence of them crossfaded as `style.transition_schedule`
     does, optionally moved along a PCA axis; completed transitions are dropped (bounded state)."""
 
-    def __init__(self, embedding: np.ndarray, blend_frames: int, move: tuple[PCA, int, float] | None = None) -> None:
-        """`move`: (PCA, component, amount in standard deviations) applied to every row, as `PCA.move`."""
+    def __init__(self, embedding: np.ndarray, blend_frames: int, move: tuple[PCA, int, float] | None = None,
+                 offset: np.ndarray | None = None) -> None:
+        """`move`: (PCA, component, amount in standard deviations) applied to every row, as `PCA.move`;
+        `offset`: the posture offset of a posture_anchor model (crossfaded as the embeddings, never moved)."""
         self.embeddings = [np.asarray(embedding, np.float32)]
+        self.offsets = None if offset is None else [np.asarray(offset, np.float32)]
         self.starts = [0]
         self.blend = int(blend_frames)
         self.move = move
@@ -356,16 +359,27 @@ class StyleSchedule:
         """Embedding size."""
         return self.embeddings[0].shape[-1]
 
-    def add(self, embedding: np.ndarray, start: int) -> None:
-        """Crossfade to `embedding` centred on frame `start` (after every earlier change)."""
+    def add(self, embedding: np.ndarray, start: int, offset: np.ndarray | None = None) -> None:
+        """Crossfade to `embedding` (and `offset`, 0 if None, where the schedule has offsets) centred on frame
+        `start` (after every earlier change)."""
         if int(start) <= self.starts[-1]:
             raise UserError(f"a style change must come after the previous one (frame {self.starts[-1]}), got {start}")
         self.embeddings.append(np.asarray(embedding, np.float32))
+        if self.offsets is not None:
+            self.offsets.append(np.zeros_like(self.offsets[0]) if offset is None else np.asarray(offset, np.float32))
         self.starts.append(int(start))
 
     def settled(self, k: int) -> int:
         """First frame from which change k is complete (its weight is exactly 1)."""
         return self.starts[k] + (self.blend + 1) // 2
+
+    def _track(self, values: list[np.ndarray], lo: int, hi: int) -> np.ndarray:
+        """Rows (hi - lo, .) of `values` (one per change) crossfaded over frames [lo, hi)."""
+        base = self.starts[0]
+        if len(values) == 1:
+            return np.broadcast_to(values[0], (hi - lo, values[0].shape[-1])).astype(np.float32)
+        return transition_schedule(np.stack(values), [s - base for s in self.starts], hi - lo, self.blend,
+                                   first_frame=lo - base)
 
     def rows(self, lo: int, hi: int) -> np.ndarray:
         """Styles (hi - lo, D_e) float32 of frames [lo, hi)."""
@@ -373,16 +387,17 @@ class StyleSchedule:
         j = done[-1] if done else 0
         if j:  # the changes before j are complete for every frame from lo on: start from embedding j
             self.embeddings, self.starts = self.embeddings[j:], self.starts[j:]
-        base = self.starts[0]
-        if len(self.embeddings) == 1:
-            track = np.broadcast_to(self.embeddings[0], (hi - lo, self.dim)).astype(np.float32)
-        else:
-            track = transition_schedule(np.stack(self.embeddings), [s - base for s in self.starts], hi - lo,
-                                        self.blend, first_frame=lo - base)
+            if self.offsets is not None:
+                self.offsets = self.offsets[j:]
+        track = self._track(self.embeddings, lo, hi)
         if self.move is not None:
             pca, component, amount = self.move
             track = pca.move(track, int(component), float(amount))
         return np.asarray(track, np.float32)
+
+    def offset_rows(self, lo: int, hi: int) -> np.ndarray | None:
+        """Posture offsets (hi - lo, Y) float32 of frames [lo, hi) (after `rows` for the same frames), or None."""
+        return None if self.offsets is None else np.asarray(self._track(self.offsets, lo, hi), np.float32)
 
 
 class StreamingGenerator:
@@ -401,8 +416,10 @@ class StreamingGenerator:
         self.audio = AudioFeatureStream(gen.cfg.audio, self.fps, self.sample_rate, gain, calibrate_seconds)
         self.speech = SpeechEncoderStream(gen.model)
         self.first_pose = np.asarray(first_pose, np.float32)
-        self.decoder = DecoderStream(gen.decoder, self.first_pose, style.rows(0, 1)[0],
-                                     float(gen.cfg.features.gaze_distance))
+        # a posture_anchor model runs on poses less the offset, as `Generator.run` does
+        offset0 = style.offset_rows(0, 1) if style.offsets is not None else None
+        self.decoder = DecoderStream(gen.decoder, self.first_pose if offset0 is None else self.first_pose - offset0[0],
+                                     style.rows(0, 1)[0], float(gen.cfg.features.gaze_distance))
         self.blend = int(round(float(blend_in_seconds) * self.fps))
         if self.blend < 0:
             raise UserError(f"blend_in_seconds must be 0 or more, got {blend_in_seconds}")
@@ -443,14 +460,16 @@ class StreamingGenerator:
         if at < earliest:
             raise UserError(f"style change at frame {at} is too late: frames up to {self.decoder.i - 1} are out "
                             f"and the crossfade starts {self.style.blend // 2} frames before its centre")
+        offset = None  # an embedding alone has no posture offset (as a .npy embedding offline)
         if hasattr(embedding, "draw"):
             if self.rng is None:
                 raise UserError("drawing a style posterior needs the stream's rng (seed)")
+            offset = embedding.offset
             embedding = embedding.draw(self.temperature, self.rng)
         emb = np.asarray(embedding, np.float32)
         if emb.shape != (self.style.dim,):
             raise UserError(f"style embedding has shape {emb.shape}, the model needs ({self.style.dim},)")
-        self.style.add(emb, at)
+        self.style.add(emb, at, offset)
         return at
 
     # ------------------------------------------------------------------------------------------ stream
@@ -496,6 +515,9 @@ class StreamingGenerator:
         lo = max(start, 1)
         if stop > lo:
             pose, rpos, yaw = self.decoder.step(emb[lo - (stop - len(emb)):], torch.from_numpy(style[lo - start:]))
+            offset = self.style.offset_rows(start, stop)
+            if offset is not None:
+                pose = pose + offset[lo - start:]
             parts_pose.append(pose)
             parts_rpos.append(rpos)
             parts_yaw.append(yaw)
@@ -552,7 +574,7 @@ def stream_styles(gen, posteriors: Sequence[Any], temperature: float, seed: int,
         rng = np.random.default_rng(seed)
         for p in posteriors:  # advance past the draws style_track made, for later changes
             p.draw(temperature, rng)
-        return StyleSchedule(track, blend_frames), rng
+        return StyleSchedule(track, blend_frames, offset=gen.offset_track(posteriors, 1, weights)), rng
     rng = np.random.default_rng(seed)
     draws = [p.draw(temperature, rng) for p in posteriors]
     if any(d.ndim == 2 for d in draws):
@@ -564,7 +586,11 @@ def stream_styles(gen, posteriors: Sequence[Any], temperature: float, seed: int,
         raise UserError(f"transition times must start at 0 and increase, got frames {starts}")
     if pca_component is not None and pca is None:
         pca = gen.pca()
-    sched = StyleSchedule(draws[0], blend_frames, None if pca_component is None else (pca, pca_component, pca_amount))
-    for d, s in zip(draws[1:], starts[1:]):
-        sched.add(d, s)
+    offsets = [None] * len(draws)
+    if gen.model.posture_anchor:
+        offsets = [gen.offset_track([p], 1) for p in posteriors]
+    sched = StyleSchedule(draws[0], blend_frames, None if pca_component is None else (pca, pca_component, pca_amount),
+                          offsets[0])
+    for d, s, o in zip(draws[1:], starts[1:], offsets[1:]):
+        sched.add(d, s, o)
     return sched, rng

@@ -44,6 +44,7 @@ class Posterior:
     logvar: np.ndarray | None
     source: str
     example: StyleExample | None = field(default=None, repr=False)
+    offset: np.ndarray | None = field(default=None, repr=False)  # raw posture offset (posture_anchor models)
 
     def draw(self, temperature: float, rng: np.random.Generator) -> np.ndarray:
         """e = mu + temperature * sigma * eps (eps from `rng`); a fixed embedding is returned as it is."""
@@ -179,20 +180,23 @@ class LabelTable:
     logvar: np.ndarray      # (L, D): log of the mean posterior variance
     bank_mu: np.ndarray     # (N, D): posterior means of every encoded training window
     bank_label: np.ndarray  # (N,) label of each window
+    offset: np.ndarray | None = None  # (L, Y): mean posture offset of each label (posture_anchor models)
 
     def posterior(self, label: str) -> Posterior:
         """The label's posterior; UserError naming the known labels if it is not one."""
         if label not in self.labels:
             raise UserError(f"unknown style label '{label}' (known: {', '.join(self.labels)})")
         k = self.labels.index(label)
-        return Posterior(self.mu[k], self.logvar[k], f"label:{label}")
+        return Posterior(self.mu[k], self.logvar[k], f"label:{label}",
+                         offset=None if self.offset is None else self.offset[k])
 
     def save(self, path: str | Path) -> None:
         """Write as .npz (plain arrays, no pickles), atomically."""
+        extra = {} if self.offset is None else {"offset": self.offset}
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(fh, labels=np.array(self.labels), mu=self.mu, logvar=self.logvar,
-                         bank_mu=self.bank_mu, bank_label=np.asarray(self.bank_label).astype(str))
+                         bank_mu=self.bank_mu, bank_label=np.asarray(self.bank_label).astype(str), **extra)
 
 
 def load_labels(path: str | Path) -> LabelTable:
@@ -203,7 +207,7 @@ def load_labels(path: str | Path) -> LabelTable:
     try:
         with np.load(path, allow_pickle=False) as z:
             return LabelTable([str(s) for s in z["labels"]], z["mu"], z["logvar"], z["bank_mu"],
-                              z["bank_label"].astype(str))
+                              z["bank_label"].astype(str), z["offset"] if "offset" in z.files else None)
     except (OSError, KeyError, ValueError) as err:
         raise UserError(f"cannot read style-label table ({err})", path) from None
 
@@ -233,4 +237,10 @@ def build_label_table(model: ZeroEGGS, anim: np.ndarray, clips, window: int, bat
     names = sorted(set(labels))  # sorted, not set order: stable across runs (docs/authors.md, "Defects we keep out")
     mean_mu = np.stack([mu[labels_arr == n].mean(axis=0) for n in names])
     mean_lv = np.stack([np.log(np.exp(logvar[labels_arr == n]).mean(axis=0)) for n in names])
-    return LabelTable(names, mean_mu, mean_lv, mu, labels_arr)
+    offset = None
+    if model.posture_anchor:
+        with torch.inference_mode():
+            each = np.concatenate([model.posture_offset(torch.as_tensor(np.stack(windows[lo: lo + batch]))).numpy()
+                                   for lo in range(0, len(windows), batch)])
+        offset = np.stack([each[labels_arr == n].mean(axis=0) for n in names]).astype(np.float32)
+    return LabelTable(names, mean_mu, mean_lv, mu, labels_arr, offset)

@@ -69,6 +69,9 @@ class ZeroEGGS(nn.Module):
                                           style["embedding_dim"], generator["hidden_dim"], generator["layers"],
                                           generator["init_hidden_dim"], bool(generator.get("zero_init_output", False)),
                                           bool(generator.get("style_skip", False)))
+        # posture_anchor (not in the paper; docs/departures.md): the decoder works relative to the style example's
+        # mean posture instead of the training mean, so an unseen style's posture comes from its example.
+        self.posture_anchor = bool(generator.get("posture_anchor", False))
         for key, dim in zip(STAT_KEYS, (self.layout.input_dim,) * 2 + (self.layout.output_dim,) * 2 + (audio_dim,) * 2):
             init = torch.ones(dim) if key.endswith("std") else torch.zeros(dim)
             self.register_buffer(key, init)
@@ -106,6 +109,20 @@ class ZeroEGGS(nn.Module):
         if self.gaze_zero != "raw":
             shift = torch.cat([shift[: self.layout.output_dim], torch.zeros_like(shift[self.layout.gaze])])
         return self.style_encoder(torch.addcmul(shift.to(anim.dtype), anim, scale.to(anim.dtype)), lengths)
+
+    def posture_offset(self, style_anim: torch.Tensor, lengths: torch.Tensor | None = None) -> torch.Tensor:
+        """Raw style example frames (B, M, 15J+9) -> (B, 15J+6): the example's mean posture (the lpos and ltxy
+        blocks) less the training mean; zero in the other blocks (root and velocities)."""
+        y = style_anim[..., : self.layout.output_dim].float()
+        if lengths is None:
+            mean = y.mean(1)
+        else:
+            keep = torch.arange(y.shape[1], device=y.device)[None, :] < lengths.to(y.device)[:, None]
+            mean = (y * keep[..., None]).sum(1) / lengths.to(y)[:, None]
+        offset = torch.zeros_like(mean)
+        for block in (self.layout.lpos, self.layout.ltxy):
+            offset[:, block] = mean[:, block] - self.anim_output_mean[block]
+        return offset
 
     def unroll(self, speech: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor,
                root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -170,11 +187,18 @@ class ZeroEGGS(nn.Module):
                 root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor,
                 style_lengths: torch.Tensor | None = None, temperature: float = 1.0,
                 generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
-        """Encode speech and style, draw e, unroll; adds `mu`, `logvar`, `embedding` to unroll's outputs."""
+        """Encode speech and style, draw e, unroll; adds `mu`, `logvar`, `embedding` to unroll's outputs.
+
+        With `posture_anchor` the unroll runs on poses less the example's `posture_offset` (from the first
+        pose on) and the offset is added back to every output pose."""
         mu, logvar = self.encode_style(style_anim, style_lengths)
         embedding = sample_embedding(mu, logvar, temperature, generator)
         unroll = self.unroll_folded if self.folded and self.fold_pays(audio.shape[0], audio.shape[1]) else self.unroll
-        out = unroll(self.encode_speech(audio), embedding, first_pose, root_pos, root_rot, gaze_target)
+        offset = self.posture_offset(style_anim, style_lengths) if self.posture_anchor else None
+        start = first_pose if offset is None else first_pose - offset
+        out = unroll(self.encode_speech(audio), embedding, start, root_pos, root_rot, gaze_target)
+        if offset is not None:
+            out["pose"] = out["pose"] + offset[:, None]
         out.update(mu=mu, logvar=logvar, embedding=embedding)
         return out
 

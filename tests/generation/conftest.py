@@ -159,3 +159,28 @@ def gen(ws):
     from pipeline.generation.generator import Generator, generate_options
 
     return Generator(None, generate_options([f"checkpoint={ws.checkpoint}"]))
+
+
+def anchored_generator(folder: Path, ws: Workspace, anchor: bool = True, first_pose: str = "example"):
+    """A Generator on the tiny model with `generator.posture_anchor` set (weights jittered off zero-init)."""
+    from pipeline.generation.generator import Generator, generate_options
+
+    torch.manual_seed(0)
+    model = build_model({**TINY, "generator": {**TINY["generator"], "posture_anchor": anchor}},
+                        n_joints=len(NAMES), audio_dim=81).eval()
+    model.load_state_dict(ws.model.state_dict())
+    with torch.no_grad():
+        for p in model.generator.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    ckpt = save_checkpoint(folder / "checkpoint.pt", model)
+    blob = torch.load(ckpt, weights_only=True)  # save_checkpoint writes TINY: add the anchor to the model config
+    blob["model_cfg"]["generator"] = {**blob["model_cfg"]["generator"], "posture_anchor": anchor}
+    torch.save(blob, ckpt)
+    return Generator(None, generate_options([f"checkpoint={ckpt}", f"first_pose={first_pose}"]))
+
+
+@pytest.fixture(scope="session")
+def anchored_gen(ws, tmp_path_factory):
+    """A Generator on a posture_anchor tiny checkpoint (first pose: the example's, as `gen`)."""
+    return anchored_generator(tmp_path_factory.mktemp("anchored"), ws)
+

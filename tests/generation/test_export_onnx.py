@@ -70,8 +70,9 @@ def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
 
     speech = _session(exported, "speech_encoder").run(None, {"audio_features": feats})[0]
     assert np.abs(speech - speech_t.numpy()).max() <= TOL
-    mu, logvar = _session(exported, "style_encoder").run(None, {"style_anim": style_anim})
+    mu, logvar, offset = _session(exported, "style_encoder").run(None, {"style_anim": style_anim})
     assert np.abs(mu - mu_t.numpy()).max() <= TOL and np.abs(logvar - logvar_t.numpy()).max() <= TOL
+    assert not model.posture_anchor and np.all(offset == 0)
 
     yaw = yaw_of(rrot0).numpy().astype(np.float32)
     pose, rpos, gz = first.numpy(), rpos0.numpy(), gaze.numpy()
@@ -92,6 +93,23 @@ def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
            "yaw": np.abs(np.stack(yaws, 1) - yaw_of(ref["root_rot"]).numpy()).max()}
     assert max(err.values()) <= TOL, err
     assert np.abs(np.diff(poses, axis=1)).max() > 1e-2  # the clip moves: the comparison is not vacuous
+
+
+@slow
+def test_posture_anchor_model_exports_its_offset(ws, gen, tmp_path):
+    from pipeline.commands.export_onnx import main
+    from tests.generation.conftest import anchored_generator
+
+    anchored = anchored_generator(tmp_path / "m", ws)
+    out = tmp_path / "export"
+    main([f"checkpoint={tmp_path / 'm' / 'checkpoint.pt'}", f"out={out}", "opset=18"])
+    meta = json.loads((out / "zeroeggs.json").read_text())
+    assert meta["model"]["posture_anchor"] is True
+    style_anim = load_example(ws.happy, gen.skeleton, gen.cfg.features, 60.0, 128).anim[None].astype(np.float32)
+    _, _, offset = _session(out, "style_encoder").run(None, {"style_anim": style_anim})
+    with torch.no_grad():
+        want = anchored.model.posture_offset(torch.from_numpy(style_anim)).numpy()
+    assert np.abs(want).max() > 1.0 and np.abs(offset - want).max() <= TOL
 
 
 @pytest.mark.parametrize("args,match", [([], "no output folder"), (["opset=16"], "opset must be 17"),

@@ -48,6 +48,12 @@ def assert_same(streamed, offline):
         np.testing.assert_allclose(streamed[f], ref, rtol=1e-5, atol=tol, err_msg=f)
 
 
+@pytest.fixture(params=["plain", "posture_anchor"])
+def any_gen(request, gen, anchored_gen):
+    """The tiny model, and the same with `generator.posture_anchor` (its stream adds the offset as offline)."""
+    return gen if request.param == "plain" else anchored_gen
+
+
 @pytest.mark.parametrize("chunk_ms,int16", [(10, True), (20, False), (45, True), (250, False), (1000, True)])
 def test_stream_equals_offline_for_any_chunk_size(gen, ws, chunk_ms, int16):
     [offline] = gen.generate(ws.talk, ws.happy, temperature=TEMP, seed=SEED)
@@ -60,7 +66,8 @@ def test_stream_equals_offline_for_any_chunk_size(gen, ws, chunk_ms, int16):
     np.testing.assert_array_equal(out["style"], np.broadcast_to(offline.embedding, out["style"].shape))
 
 
-def test_stream_resampled_and_stereo_input_equals_offline(gen, ws, tmp_path):
+def test_stream_resampled_and_stereo_input_equals_offline(any_gen, ws, tmp_path):
+    gen = any_gen
     path = write_speech(tmp_path / "talk44.wav", 2.0, 5, sr=44100)
     x, sr = sf.read(str(path), dtype="float32")
     stereo = np.stack([x, x], axis=1)
@@ -70,7 +77,8 @@ def test_stream_resampled_and_stereo_input_equals_offline(gen, ws, tmp_path):
     assert_same(run_stream(sg, stereo, 441 * 2), offline)
 
 
-def test_scheduled_transition_equals_offline(gen, ws):
+def test_scheduled_transition_equals_offline(any_gen, ws):
+    gen = any_gen
     styles = [ws.happy, ws.sad]
     [offline] = gen.generate(ws.talk, styles, temperature=TEMP, seed=SEED, transitions=[0, 1.5], blend_seconds=0.5)
     x, sr = audio_mod.read_audio(ws.talk)
@@ -81,7 +89,8 @@ def test_scheduled_transition_equals_offline(gen, ws):
     np.testing.assert_allclose(out["style"], offline.embedding, atol=1e-6)
 
 
-def test_live_style_change_equals_offline_transition(gen, ws):
+def test_live_style_change_equals_offline_transition(any_gen, ws):
+    gen = any_gen
     x, sr = audio_mod.read_audio(ws.talk)
     sg = make_stream(gen, [gen.posterior(ws.happy)], sr, file_gain(str(ws.talk), gen.cfg.audio), blend_seconds=0.5)
     at = {}
