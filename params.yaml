@@ -640,6 +640,9 @@ train:
     std_match_reduce: blocks
     energy_match: 0.0
     energy_floor: 0.1
+    foot_contact: 0.0
+    contact_height: 5.0
+    contact_vspeed: 15.0
   kl:
     max_weight: 0.2
     center: 500

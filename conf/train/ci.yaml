@@ -38,6 +38,12 @@ loss:
   # energy_match). Divided by `divisor` like the other terms.
   energy_match: 0.0
   energy_floor: 0.1               # a joint's scale is at least this x the mean over joints (still feet)
+  # Weight of the foot-contact term (not in the paper; 0 disables it): the mean predicted horizontal speed
+  # (cm/s) of the foot joints over the frames where the target's feet are in ground contact, the contact
+  # rule of evaluate.foot (pipeline/model/losses.py, foot_contact). Divided by `divisor` like the rest.
+  foot_contact: 0.0
+  contact_height: 5.0             # cm above the foot's lowest point in the window
+  contact_vspeed: 15.0            # cm/s
 kl:                               # weight = min(max_weight, logistic(growth * (iteration - center)))
   max_weight: 0.2
   center: 500

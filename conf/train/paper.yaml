@@ -27,6 +27,9 @@ loss:
   std_match_reduce: dims
   energy_match: 0.0               # not in the paper
   energy_floor: 0.1
+  foot_contact: 0.0               # not in the paper
+  contact_height: 5.0
+  contact_vspeed: 15.0
 kl:
   max_weight: 0.2
   center: 7500

@@ -139,12 +139,29 @@ def _l1_fd(d: torch.Tensor, dt: float) -> torch.Tensor:
     return (d[:, 1:] - d[:, :-1]).abs().mean() / dt
 
 
+def foot_contact(pred_cpos: torch.Tensor, target_cpos: torch.Tensor, feet: torch.Tensor, dt: float,
+                 contact_height: float, contact_vspeed: float, up: int = 1) -> torch.Tensor:
+    """Mean predicted horizontal speed (cm/s) of the `feet` joints (B, T, J, 3 world positions) over the frames
+    where the target's feet are in ground contact, the contact rule of `evaluation.metrics.foot_sliding`:
+    within `contact_height` of their lowest point in the window, vertical speed below `contact_vspeed`."""
+    p, w = pred_cpos.index_select(2, feet), target_cpos.index_select(2, feet)
+    wv = (w[:, 1:] - w[:, :-1]) / dt
+    height = w[..., up] - w[..., up].amin(dim=1, keepdim=True)
+    contact = (0.5 * (height[:, 1:] + height[:, :-1]) < contact_height) & (wv[..., up].abs() < contact_vspeed)
+    pv = (p[:, 1:] - p[:, :-1]) / dt
+    horiz = [k for k in range(3) if k != up]
+    speed = pv[..., horiz].square().sum(-1).clamp_min(1e-8).sqrt()  # clamped: the gradient of |v| at 0
+    return (speed * contact).sum() / contact.sum().clamp_min(1)
+
+
 def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, torch.Tensor],
                          gaze_target: torch.Tensor, layout, parents: Sequence[int], dt: float,
-                         ancestors: torch.Tensor | None = None, energy_floor: float | None = None
+                         ancestors: torch.Tensor | None = None, energy_floor: float | None = None,
+                         feet: Sequence[int] | None = None, contact: tuple[float, float] = (5.0, 15.0)
                          ) -> dict[str, torch.Tensor]:
     """The 17 unweighted L1 terms (TERMS order) between predicted and target sequences, frames 1..T-1;
-    with `energy_floor`, also `energy` (`energy_match` of the character-space joint positions)."""
+    with `energy_floor`, also `energy` (`energy_match` of the character-space joint positions); with `feet`
+    (joint indices), also `foot_contact` (`foot_contact`, `contact` = (height cm, vertical speed cm/s))."""
     if ancestors is None:
         ancestors = ancestor_matrix(parents)
     ancestors = ancestors.to(pred["pose"].dtype)
@@ -158,6 +175,10 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
         w = CharacterState(*args(tgt), layout, parents, ancestors, tgt["root_rot"][:, :-1])
     d_lpos, d_ltxy, d_cpos, d_cmat = o.lpos - w.lpos, o.ltxy - w.ltxy, o.cpos - w.cpos, o.cmat - w.cmat
     extra = {} if energy_floor is None else {"energy": energy_match(o.cpos, w.cpos, dt, energy_floor)}
+    if feet is not None and len(feet):
+        slot = {int(j): i for i, j in enumerate(o.order.tolist())}  # cpos is in level order
+        slots = torch.tensor([slot[int(j)] for j in feet], device=o.cpos.device)
+        extra["foot_contact"] = foot_contact(o.cpos, w.cpos, slots, dt, float(contact[0]), float(contact[1]))
     return extra | {
         "root_pos": _l1(o.root_pos, w.root_pos),
         "root_rot": _l1(o.root_mat, w.root_mat),
@@ -232,10 +253,12 @@ def std_match(pred_pose: torch.Tensor, target_pose: torch.Tensor, out_mean: torc
 
 def total_loss(terms: Mapping[str, torch.Tensor], weights: Mapping[str, float], divisor: float,
                kl: torch.Tensor | None = None, kl_w: float = 0.0, std_term: torch.Tensor | None = None,
-               std_w: float = 0.0, energy_w: float = 0.0) -> torch.Tensor:
-    """(sum of weighted terms + KL weight x KL + std weight x std term + energy weight x terms' `energy`)
-    / divisor."""
+               std_w: float = 0.0, energy_w: float = 0.0, contact_w: float = 0.0) -> torch.Tensor:
+    """(sum of weighted terms + KL weight x KL + std weight x std term + energy weight x terms' `energy`
+    + contact weight x terms' `foot_contact`) / divisor."""
     loss = sum(float(weights[k]) * terms[k] for k in TERMS)
+    if contact_w:
+        loss = loss + contact_w * terms["foot_contact"]
     if kl is not None:
         loss = loss + kl_w * kl
     if std_term is not None and std_w:

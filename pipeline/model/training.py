@@ -37,6 +37,7 @@ from pipeline.model.losses import (OUTPUT_BLOCKS, STD_MATCH_REDUCE, TERMS, ances
                                    kl_weight, reconstruction_terms, std_match, total_loss)
 from pipeline.model.character import root_trajectory
 from pipeline.model.zeggs import ZeroEGGS, build_model
+from pipeline.motion.skeleton import foot_joints
 
 log = logging.getLogger(__name__)
 
@@ -144,8 +145,19 @@ class Prefetcher:
 class LossFn:
     """The configured training loss on a model output and a batch."""
 
-    def __init__(self, tcfg: Mapping[str, Any], model: ZeroEGGS, parents: Sequence[int]) -> None:
+    def __init__(self, tcfg: Mapping[str, Any], model: ZeroEGGS, parents: Sequence[int],
+                 names: Sequence[str] | None = None) -> None:
         self.weights = dict(tcfg["loss"]["weights"])
+        # foot contact (not in the paper): absent from configs written before it existed, 0 there
+        self.contact_w = float(tcfg["loss"].get("foot_contact", 0.0))
+        self.feet = None
+        if self.contact_w:
+            if names is None:
+                raise UserError("train.loss.foot_contact needs the skeleton's joint names")
+            self.feet = [int(j) for j in foot_joints(names, parents)]
+            if not self.feet:
+                raise UserError("train.loss.foot_contact: the skeleton has no foot joints")
+            self.contact = (float(tcfg["loss"]["contact_height"]), float(tcfg["loss"]["contact_vspeed"]))
         self.divisor = float(tcfg["loss"]["divisor"])
         self.std_w = float(tcfg["loss"]["std_match"])
         self.energy_w = float(tcfg["loss"]["energy_match"])
@@ -165,16 +177,18 @@ class LossFn:
         target = {"pose": b["pose"], "root_pos": b["root_pos"], "root_rot": b["root_rot"]}
         pred = {k: out[k].float() for k in ("pose", "root_pos", "root_rot")}
         terms = reconstruction_terms(pred, target, b["gaze_target"], self.layout, self.parents, self.dt,
-                                     self.ancestors.to(b["pose"].device), self.energy_floor)
+                                     self.ancestors.to(b["pose"].device), self.energy_floor,
+                                     self.feet, self.contact if self.feet else (5.0, 15.0))
         kl = kl_divergence(out["mu"].float(), out["logvar"].float())
         kl_w = kl_weight(iteration, float(self.kl_cfg["max_weight"]), float(self.kl_cfg["center"]),
                          float(self.kl_cfg["growth"]))
         sm = std_match(pred["pose"], target["pose"], self.model.anim_output_mean,
                        self.model.anim_output_std, self.std_blocks) if self.std_w else None
-        loss = total_loss(terms, self.weights, self.divisor, kl, kl_w, sm, self.std_w, self.energy_w)
+        loss = total_loss(terms, self.weights, self.divisor, kl, kl_w, sm, self.std_w, self.energy_w, self.contact_w)
         parts = {k: float(self.weights[k]) * terms[k].item() / self.divisor for k in TERMS}
         parts.update(kl=kl.item(), kl_weight=kl_w, std_match=0.0 if sm is None else sm.item(),
-                     energy_match=terms["energy"].item() if "energy" in terms else 0.0, loss=loss.item())
+                     energy_match=terms["energy"].item() if "energy" in terms else 0.0,
+                     foot_contact=terms["foot_contact"].item() if "foot_contact" in terms else 0.0, loss=loss.item())
         return loss, parts
 
     def reconstruction(self, pred: Mapping[str, torch.Tensor], b: Mapping[str, torch.Tensor]) -> float:
@@ -297,7 +311,7 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
             model, device_ids=[ddp.local_rank] if device.type == "cuda" else None)
     opt = torch.optim.RAdam(model.parameters(), lr=float(tcfg["optimizer"]["lr"]), eps=float(tcfg["optimizer"]["eps"]))
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=int(tcfg["lr_decay_every"]), gamma=float(tcfg["lr_decay"]))
-    loss_fn = LossFn(tcfg, model, parents)
+    loss_fn = LossFn(tcfg, model, parents, list(store.skeleton["names"]))
     torch.manual_seed(seed + 1 + ddp.rank)  # dropout and reparameterisation noise differ per rank
     rng = np.random.default_rng([seed, ddp.rank])
 

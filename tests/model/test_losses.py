@@ -118,3 +118,47 @@ def test_energy_match_sees_a_calmer_motion_whatever_its_phase():
     moving = target.clone()
     moving[:, :, 2] = 0.01 * wave(0.0)
     assert 0 < energy_match(moving, target, 1 / 60, 0.1).item() < 1.0
+
+
+def test_foot_contact_is_the_sliding_speed_over_the_targets_contact_frames():
+    from pipeline.evaluation.metrics import foot_sliding
+    from pipeline.model.losses import foot_contact
+
+    dt, frames = 1 / 60, 121
+    t = torch.arange(frames, dtype=torch.float64) * dt
+    # target: joint 0 stands still for the first second then lifts (10 cm up over 0.1 s), joint 1 always stands
+    target = torch.zeros(1, frames, 2, 3, dtype=torch.float64)
+    target[0, :, 1, 1] = 3.0
+    target[0, 60:, 0, 1] = torch.clamp((t[60:] - t[60]) * 100.0, max=10.0)
+    # prediction: both feet slide at 6 cm/s in x and 8 in z (10 cm/s horizontally), whatever the target does
+    pred = target.clone()
+    pred[..., 0] += 6.0 * t[None, :, None]
+    pred[..., 2] += 8.0 * t[None, :, None]
+    feet = torch.tensor([0, 1])
+    term = foot_contact(pred, target, feet, dt, 5.0, 15.0)
+    assert abs(term.item() - 10.0) < 1e-6
+    # the same contact rule as the evaluation's metric (whose contact frames are the target's here)
+    want = foot_sliding(pred[0].numpy(), np.array([0, 1]), dt, 5.0, 15.0)
+    assert abs(want - 10.0) < 1e-6
+    # a still prediction costs nothing; frames out of contact do not count
+    assert foot_contact(target, target, feet, dt, 5.0, 15.0).item() < 1e-3
+    lifted = target.clone()
+    lifted[0, 70:, 0, 0] += 50.0 * (t[70:] - t[70])  # joint 0 moves only while lifted (out of contact)
+    assert foot_contact(lifted, target, feet, dt, 5.0, 15.0).item() < 1e-3
+    pred.requires_grad_(True)
+    foot_contact(pred, target, feet, dt, 5.0, 15.0).backward()
+    assert torch.isfinite(pred.grad).all() and pred.grad.abs().sum() > 0
+
+
+def test_foot_contact_enters_the_total_loss_with_its_weight():
+    take = walking_take(frames=40)
+    t = _tensors(take)
+    target = torch.as_tensor(take.gaze_target[None])
+    layout = PoseLayout(6)
+    pred = dict(t, pose=t["pose"] + 0.05 * torch.randn_like(t["pose"]))
+    terms = reconstruction_terms(pred, t, target, layout, PARENTS, 1 / 60, feet=[5], contact=(50.0, 1e3))
+    assert terms["foot_contact"].item() > 0
+    weights = {k: 1.0 for k in TERMS}
+    diff = total_loss(terms, weights, 18.0, contact_w=2.0) - total_loss(terms, weights, 18.0)
+    assert abs(diff.item() - 2.0 * terms["foot_contact"].item() / 18.0) < 1e-9
+    assert "foot_contact" not in reconstruction_terms(pred, t, target, layout, PARENTS, 1 / 60)

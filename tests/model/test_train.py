@@ -69,6 +69,12 @@ def test_std_match_by_blocks_trains_and_a_bad_reduction_is_refused(features, tmp
     assert not (tmp_path / "bad").exists()
 
 
+def test_foot_contact_needs_feet_and_is_refused_in_one_line_without(features, tmp_path):
+    with pytest.raises(UserError, match="foot_contact: the skeleton has no foot joints"):
+        train(_cfg(features, "train.iters=1", "train.loss.foot_contact=0.1"), "all", tmp_path / "nofeet")
+    assert not (tmp_path / "nofeet").exists()
+
+
 def test_resume_equals_an_uninterrupted_run(features, tmp_path):
     straight = tmp_path / "straight"
     train(_cfg(features, "train.iters=6", "train.checkpoint_every=2"), "all", straight)
