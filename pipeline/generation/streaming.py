@@ -417,7 +417,7 @@ class StreamingGenerator:
         self.speech = SpeechEncoderStream(gen.model)
         self.first_pose = np.asarray(first_pose, np.float32)
         # a posture_anchor model runs on poses less the offset, as `Generator.run` does
-        offset0 = style.offset_rows(0, 1) if style.offsets is not None else None
+        offset0 = style.offset_rows(0, 1)
         self.decoder = DecoderStream(gen.decoder, self.first_pose if offset0 is None else self.first_pose - offset0[0],
                                      style.rows(0, 1)[0], float(gen.cfg.features.gaze_distance))
         self.blend = int(round(float(blend_in_seconds) * self.fps))
