@@ -674,12 +674,15 @@ generate:
   first_pose: example
   blend_in_seconds: 0.3
   foot_lock:
-    enabled: false
+    enabled: true
     contact_height: 5.0
     contact_speed: 30.0
-    max_drift: 10.0
+    max_drift: 30.0
     blend_s: 0.2
     step_lift: 8.0
+    root_drift_s: 6.0
+    pin_at: mean
+    ankle: hold
   gaze_target: ahead
   pca:
     component: null

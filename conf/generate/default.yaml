@@ -16,18 +16,24 @@ seed: 1234
 samples: 1             # sample k uses seed + k; with more than one, `_k` is added to the file names
 first_pose: example    # example (the first style clip's first frame) | mean (training mean pose) | a BVH path
 blend_in_seconds: 0.3  # fade out the jump from the first pose to the first generated frame over this (0: off)
-# Foot locking after generation (pipeline/generation/foot_lock.py; not in the paper): where a foot is in ground
-# contact its ankle and toe are pinned and the leg reaches them by two-bone IK. Offline only (the streaming
-# server sends frames as they are made). Contact: within contact_height cm of the foot's lowest point and slower
-# than contact_speed cm/s; a pin is renewed (a small step, the foot raised by step_lift cm on the way) once the
-# foot has drifted max_drift cm from it; pins are eased in and out over blend_s seconds.
+# Foot locking after generation (pipeline/generation/foot_lock.py; not in the paper; on here, off in
+# generate=paper). Where a foot is in ground contact (within contact_height cm of its lowest point, slower than
+# contact_speed cm/s) its ankle is pinned and the leg reaches the pin by two-bone IK. First the root's horizontal
+# wander slower than root_drift_s seconds is taken out (0: kept), so that the pins stay within reach; a pin is
+# renewed (a small step, the foot raised by step_lift cm) only once the foot has drifted max_drift cm from it;
+# pins are eased in and out over blend_s seconds. Offline only: the streaming server sends frames as they are made.
 foot_lock:
-  enabled: false
+  enabled: true
   contact_height: 5.0
   contact_speed: 30.0
-  max_drift: 10.0
+  max_drift: 30.0
   blend_s: 0.2
   step_lift: 8.0
+  root_drift_s: 6.0
+  pin_at: mean         # where a pin stands: mean (the foot's mean position over it) | start (where contact began)
+  ankle: hold          # hold: the foot keeps its world orientation over each contact, the hip taking the turn
+                       # about the leg's axis | aim_toe: the ankle turns so the toe meets its own pin | free:
+                       # the generated local ankle rotation
 # Where the character looks (the decoder's gaze input, docs/features.md): `ahead` = a point
 # features.gaze_distance straight ahead of the start; `first_pose` = the median look-at point of the clip that
 # gives the first pose, as the authors' generation (straight ahead for the mean pose). Not in the paper.

@@ -1,12 +1,16 @@
-"""Foot locking after generation (not in the paper; an option, `generate.foot_lock.enabled`).
+"""Foot locking after generation (not in the paper; `generate.foot_lock`, on in the default, off in
+`generate=paper`).
 
-The decoder's feet drift by a few cm/s while they should stand still. Where a foot is in ground contact
-(near its lowest height in the take and slower than `contact_speed`), its ankle and toe are pinned where the
-contact began (a new pin where the drift from it exceeds `max_drift`: a small step, the foot raised by
-`step_lift` on the way), the pins are eased in and out over `blend_s`, and the leg reaches them by analytic
-two-bone IK (hip and knee rotations; the knee bends in the plane the network gave it); the ankle then turns
-so the toe meets its pin. Everything above the hips is left as generated. Off by default: the steps are
-outside a corpus whose feet never move (README, issue 17).
+The decoder's feet drift by a few cm/s while they should stand still. First the root's slow horizontal wander
+(the integrated root velocity's random walk, `root_drift_s`) is taken out, so that pinned feet stay within
+reach. Where a foot is then in ground contact (near its lowest height in the take and slower than
+`contact_speed`), its ankle is pinned: at its mean position over the pin, or where the contact began
+(`pin_at`). A pin is renewed where the foot has drifted more than `max_drift` from it (a small step, the foot
+raised by `step_lift` on the way), and pins are eased in and out over `blend_s`. The leg reaches each pin by
+analytic two-bone IK (hip and knee rotations; the knee bends in the plane the network gave it). The ankle then
+(`ankle`) keeps the foot's world orientation over the contact, the hip taking the turn about the leg's axis as
+the data's legs do (`hold`), or turns so that the toe meets its own pin (`aim_toe`), or keeps its generated
+rotation (`free`). Everything above the hips is left as generated (README, issue 17).
 """
 from __future__ import annotations
 
@@ -15,10 +19,16 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from pipeline.errors import UserError
 from pipeline.motion import rotations as rot
 from pipeline.motion.kinematics import fk
 
 _EPS = 1e-8
+
+
+# How the ankle turns once the leg reaches its pin: aim the toe at its own pin, hold the foot's world
+# orientation over the contact (the data's feet keep theirs), or keep the generated local rotation.
+ANKLE_MODES = ("aim_toe", "hold", "free")
 
 
 @dataclass(frozen=True)
@@ -60,9 +70,15 @@ def contact_frames(pos: np.ndarray, dt: float, height: float, speed: float, up: 
     return (h < height) & (v < speed)
 
 
-def pin_targets(pos: np.ndarray, contact: np.ndarray, max_drift: float) -> np.ndarray:
-    """Per frame: where the joint is pinned (the position where its contact run began, renewed where the joint
-    has drifted more than `max_drift` from it), or its own position outside contact."""
+def pin_targets(pos: np.ndarray, contact: np.ndarray, max_drift: float, at: str = "start") -> np.ndarray:
+    """Per frame: where the joint is pinned, or its own position outside contact.
+
+    A pin holds from where a contact run begins until the run ends or the joint has drifted more than
+    `max_drift` from its position there; it stands at that first position (`at="start"`) or at the joint's
+    mean position over the frames it holds (`at="mean"`: where the network put the foot on average, so a take
+    that starts from another pose keeps the stance the network gave it)."""
+    if at not in ("start", "mean"):
+        raise ValueError(f"pin position must be 'start' or 'mean', not {at!r}")
     out = pos.copy()
     frames = len(pos)
     t = 0
@@ -76,7 +92,7 @@ def pin_targets(pos: np.ndarray, contact: np.ndarray, max_drift: float) -> np.nd
         drift = np.linalg.norm(pos[t:run_end] - pos[t], axis=-1)
         far = np.flatnonzero(drift > max_drift)
         stop = t + int(far[0]) if far.size else run_end
-        out[t:stop] = pos[t]
+        out[t:stop] = pos[t] if at == "start" else pos[t:stop].mean(axis=0)
         t = stop
     return out
 
@@ -101,6 +117,19 @@ def step_lift(pins: np.ndarray, dt: float, height: float, speed: float, up: int 
     v = np.concatenate([v[:1], 0.5 * (v[1:] + v[:-1]), v[-1:]]) if len(v) else np.zeros(len(pins))
     out = pins.copy()
     out[:, up] += height * np.clip(v / max(speed, _EPS), 0.0, 1.0)
+    return out
+
+
+def remove_root_drift(positions: np.ndarray, root: int, dt: float, seconds: float, up: int = 1) -> np.ndarray:
+    """Local positions (F, J, 3) with the root's horizontal motion slower than `seconds` (a Hann moving average
+    of that length) taken out: the root keeps its first position and its faster sway."""
+    frames = int(round(seconds / dt))
+    out = np.array(positions, dtype=np.float64, copy=True)
+    if frames < 2 or len(out) < 2:
+        return out
+    horiz = [a for a in range(3) if a != up]
+    slow = ease(out[:, root][:, horiz], frames)
+    out[:, root, horiz] -= slow - slow[:1]
     return out
 
 
@@ -130,6 +159,27 @@ def two_bone_ik(gq: np.ndarray, gp: np.ndarray, lq: np.ndarray, leg: Leg, target
     return out
 
 
+def twist_about(q: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The twist part (F, 4) of rotations q (F, 4) about unit axes (F, 3) (swing-twist decomposition)."""
+    proj = np.sum(q[..., 1:] * axis, axis=-1, keepdims=True) * axis
+    twist = np.concatenate([q[..., :1], proj], axis=-1)
+    small = np.linalg.norm(twist, axis=-1, keepdims=True) < _EPS  # a half-turn swing: no defined twist
+    return rot.quat_normalize(np.where(small, np.array([1.0, 0.0, 0.0, 0.0]), twist))
+
+
+def _swivel_leg(gq: np.ndarray, gp: np.ndarray, lq: np.ndarray, leg: Leg, target: np.ndarray,
+                parents: Sequence[int]) -> np.ndarray:
+    """Local rotations with the leg turned at the hip about the hip-ankle axis by the twist, about that axis,
+    of the world turn from the ankle's rotation to `target` (F, 4)."""
+    axis = _unit(gp[:, leg.ankle] - gp[:, leg.hip])
+    turn = twist_about(rot.quat_mul(target, rot.quat_inv(gq[:, leg.ankle])), axis)
+    parent = parents[leg.hip]
+    world = rot.quat_mul(turn, gq[:, leg.hip])
+    out = lq.copy()
+    out[:, leg.hip] = rot.quat_normalize(rot.quat_mul(rot.quat_inv(gq[:, parent]), world))
+    return out
+
+
 def foot_lock(quats: np.ndarray, positions: np.ndarray, names: Sequence[str], parents: Sequence[int], dt: float,
               cfg: Mapping[str, float]) -> np.ndarray:
     """Local rotations (F, J, 4) of a take with its feet pinned in ground contact (positions are unchanged)."""
@@ -139,18 +189,37 @@ def foot_lock(quats: np.ndarray, positions: np.ndarray, names: Sequence[str], pa
     height, speed = float(cfg["contact_height"]), float(cfg["contact_speed"])
     drift, blend = float(cfg["max_drift"]), int(round(float(cfg["blend_s"]) / dt))
     lift = float(cfg["step_lift"])
+    pin_at = str(cfg.get("pin_at", "start"))  # these two are absent from configs written before they existed
+    ankle = str(cfg.get("ankle", "aim_toe"))
+    if ankle not in ANKLE_MODES:
+        raise UserError(f"generate.foot_lock.ankle must be one of {', '.join(ANKLE_MODES)}, not {ankle!r}")
+    if pin_at not in ("start", "mean"):
+        raise UserError(f"generate.foot_lock.pin_at must be start or mean, not {pin_at!r}")
     lq = np.asarray(quats, dtype=np.float64).copy()
     for leg in legs:
         gq, gp = fk(lq, positions, parents)
-        pins = {}
+        pins, contacts = {}, {}
         for joint in (leg.ankle, leg.toe):
             track = gp[:, joint]
-            eased = ease(pin_targets(track, contact_frames(track, dt, height, speed), drift), blend)
+            contacts[joint] = contact_frames(track, dt, height, speed)
+            eased = ease(pin_targets(track, contacts[joint], drift, pin_at), blend)
             pins[joint] = step_lift(eased, dt, lift, speed)
+        # the foot's world orientation over each of the ankle's contact runs (one per run: it is not renewed
+        # with the position pins), taken before the IK turns the shin
+        held = rot.quat_normalize(ease(pin_targets(rot.quat_unroll(gq[:, leg.ankle]), contacts[leg.ankle], np.inf,
+                                                   pin_at), blend)) if ankle == "hold" else None
         lq = two_bone_ik(gq, gp, lq, leg, pins[leg.ankle], parents)
+        if ankle == "free":  # the ankle keeps its generated local rotation: the toe follows the shin
+            continue
         gq, gp = fk(lq, positions, parents)
-        # turn the ankle (in world space) so that the toe meets its pin, then back into the knee's space
-        turn = rot.quat_between(gp[:, leg.toe] - gp[:, leg.ankle], pins[leg.toe] - gp[:, leg.ankle])
-        world = rot.quat_mul(turn, gq[:, leg.ankle])
-        lq[:, leg.ankle] = rot.quat_normalize(rot.quat_mul(rot.quat_inv(gq[:, leg.knee]), world))
+        if held is None:
+            # turn the ankle (in world space) so that the toe meets its pin, then back into the knee's space
+            turn = rot.quat_between(gp[:, leg.toe] - gp[:, leg.ankle], pins[leg.toe] - gp[:, leg.ankle])
+            held = rot.quat_mul(turn, gq[:, leg.ankle])
+        else:
+            # the turn's part about the hip-ankle axis swivels the whole leg at the hip (the ankle, on that
+            # axis, stays on its pin), so the ankle takes only the rest, as the data's legs do
+            lq = _swivel_leg(gq, gp, lq, leg, held, parents)
+            gq, gp = fk(lq, positions, parents)
+        lq[:, leg.ankle] = rot.quat_normalize(rot.quat_mul(rot.quat_inv(gq[:, leg.knee]), held))
     return lq.astype(quats.dtype)

@@ -35,7 +35,7 @@ from pipeline.generation.blend_in import blend_in
 from pipeline.generation.decoder import PRECISIONS, FusedDecoder
 from pipeline.io import staged_files
 from pipeline.numerics import PCA, fit_pca
-from pipeline.generation.foot_lock import foot_lock
+from pipeline.generation.foot_lock import find_legs, foot_lock, remove_root_drift
 from pipeline.generation.style import (LABELS_FILE, LabelTable, Posterior, StyleExample, blend,
                                        encode_examples, load_example, load_labels, read_motion,
                                        transition_schedule)
@@ -336,7 +336,10 @@ class Generator:
             quats, positions = decode(out["pose"], self.skeleton.num_joints, out["root_pos"].astype(np.float64),
                                       out["root_rot"].astype(np.float64), self.hips)
             quats, positions = blend_in(quats, positions, blend)
-            if lock is not None and lock.enabled:
+            if lock is not None and lock.enabled and self.legs:
+                drift_s = float(lock.get("root_drift_s", 0.0))  # absent from configs written before it: off
+                if drift_s > 0:  # only for the lock: a skeleton without legs keeps the network's root
+                    positions = remove_root_drift(positions, self.hips, 1.0 / self.fps, drift_s)
                 quats = self.lock_feet(quats, positions, template, lock)
             results.append(Result(out["pose"], out["root_pos"], out["root_rot"], quats, positions, track, seed + k,
                                   template))
@@ -350,6 +353,11 @@ class Generator:
         bones = np.broadcast_to(offsets, positions.shape).copy()
         bones[:, self.hips] = positions[:, self.hips]  # only the hips carry a position channel
         return foot_lock(quats, bones, list(self.skeleton.names), self.skeleton.parents, 1.0 / self.fps, cfg)
+
+    @property
+    def legs(self) -> bool:
+        """Whether the skeleton has legs that foot locking can pin (hip, knee, ankle and toe joints)."""
+        return bool(find_legs(list(self.skeleton.names), self.skeleton.parents))
 
     @property
     def hips(self) -> int:
