@@ -32,6 +32,9 @@ generate:
 evaluate:
   figures:
     pca_window_s: 2.0
+  previews:                      # rendering is the default pipeline's, on the same 75-joint skeleton (its
+    heldout: 0                   # end-to-end test renders them); here it cost a tenth of the smoke's time
+    unseen: 0
   real_speech:                   # the 12 LJ Speech clips with one example style (not three), one seed
     styles: [Neutral]
     seeds: 1

@@ -22,11 +22,19 @@ slow = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def exported(ws, tmp_path_factory):
+def anchored(ws, tmp_path_factory):
+    """The tiny model with `posture_anchor` (the default pipeline's setting), so one export covers the offset."""
+    from tests.generation.conftest import anchored_generator
+
+    return anchored_generator(tmp_path_factory.mktemp("anchored_onnx"), ws)
+
+
+@pytest.fixture(scope="module")
+def exported(anchored, tmp_path_factory):
     from pipeline.commands.export_onnx import main
 
     out = tmp_path_factory.mktemp("onnx") / "export"
-    main([f"checkpoint={ws.checkpoint}", f"out={out}", "opset=18"])
+    main([f"checkpoint={anchored.checkpoint}", f"out={out}", "opset=18"])
     return out
 
 
@@ -55,27 +63,33 @@ def test_sidecar_and_graphs(exported, ws):
 
 
 @slow
-def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
-    model = ws.model
+def test_whole_clip_through_onnxruntime_matches_torch(exported, anchored, ws, gen):
+    """The runtime's loop as the sidecar describes it: the decoder works relative to the style encoder's
+    `posture_offset` (first pose less it in, the offset added back to every pose), as the torch model does."""
+    model = anchored.model
+    meta = json.loads((exported / "zeroeggs.json").read_text())
+    assert meta["model"]["posture_anchor"] is True
     feats = audio_mod.file_features(ws.talk, gen.cfg.audio, fps=60.0)[None]          # (1, 180, 81)
     ex = load_example(ws.happy, gen.skeleton, gen.cfg.features, 60.0, 128)
     style_anim = ex.anim[None].astype(np.float32)
     with torch.no_grad():
         speech_t = model.encode_speech(torch.from_numpy(feats))
         mu_t, logvar_t = model.encode_style(torch.from_numpy(style_anim))
+        offset_t = model.posture_offset(torch.from_numpy(style_anim))
         first = torch.from_numpy(ex.anim[:1, : model.layout.output_dim].copy())
         rpos0, rrot0 = torch.zeros(1, 3), torch.tensor([[1.0, 0.0, 0.0, 0.0]])
         gaze = torch.tensor([[0.0, 0.0, 100.0]])
-        ref = model.unroll(speech_t, mu_t, first, rpos0, rrot0, gaze)
+        ref = model.unroll(speech_t, mu_t, first - offset_t, rpos0, rrot0, gaze)
+    ref_pose = ref["pose"].numpy() + offset_t.numpy()[:, None]
 
     speech = _session(exported, "speech_encoder").run(None, {"audio_features": feats})[0]
     assert np.abs(speech - speech_t.numpy()).max() <= TOL
     mu, logvar, offset = _session(exported, "style_encoder").run(None, {"style_anim": style_anim})
     assert np.abs(mu - mu_t.numpy()).max() <= TOL and np.abs(logvar - logvar_t.numpy()).max() <= TOL
-    assert not model.posture_anchor and np.all(offset == 0)
+    assert np.abs(offset_t.numpy()).max() > 1.0 and np.abs(offset - offset_t.numpy()).max() <= TOL
 
     yaw = yaw_of(rrot0).numpy().astype(np.float32)
-    pose, rpos, gz = first.numpy(), rpos0.numpy(), gaze.numpy()
+    pose, rpos, gz = first.numpy() - offset, rpos0.numpy(), gaze.numpy()
     state = _session(exported, "decoder_init").run(None, {"first_pose": pose, "root_pos": rpos, "yaw": yaw,
                                                           "gaze_target": gz, "style": mu})[0]
     step = _session(exported, "decoder_step")
@@ -86,30 +100,27 @@ def test_whole_clip_through_onnxruntime_matches_torch(exported, ws, gen):
         poses.append(pose)
         rposes.append(rpos)
         yaws.append(yaw)
-    poses = np.stack(poses, 1)
-    assert poses.shape == tuple(ref["pose"].shape)
-    err = {"pose": np.abs(poses - ref["pose"].numpy()).max(),
+    poses = np.stack(poses, 1) + offset[:, None]
+    assert poses.shape == ref_pose.shape
+    err = {"pose": np.abs(poses - ref_pose).max(),
            "root_pos": np.abs(np.stack(rposes, 1) - ref["root_pos"].numpy()).max(),
            "yaw": np.abs(np.stack(yaws, 1) - yaw_of(ref["root_rot"]).numpy()).max()}
     assert max(err.values()) <= TOL, err
     assert np.abs(np.diff(poses, axis=1)).max() > 1e-2  # the clip moves: the comparison is not vacuous
 
 
-@slow
-def test_posture_anchor_model_exports_its_offset(ws, gen, tmp_path):
-    from pipeline.commands.export_onnx import main
-    from tests.generation.conftest import anchored_generator
+def test_models_without_the_anchor_export_a_zero_offset(ws):
+    """The style encoder graph's module (what the export traces) gives a zero offset for a model without the
+    anchor (whose raw example mean is not zero), and the model's own posterior beside it."""
+    from pipeline.commands.export_onnx import StyleEncoderGraph
 
-    anchored = anchored_generator(tmp_path / "m", ws)
-    out = tmp_path / "export"
-    main([f"checkpoint={tmp_path / 'm' / 'checkpoint.pt'}", f"out={out}", "opset=18"])
-    meta = json.loads((out / "zeroeggs.json").read_text())
-    assert meta["model"]["posture_anchor"] is True
-    style_anim = load_example(ws.happy, gen.skeleton, gen.cfg.features, 60.0, 128).anim[None].astype(np.float32)
-    _, _, offset = _session(out, "style_encoder").run(None, {"style_anim": style_anim})
+    style_anim = torch.randn(2, 64, ws.model.layout.input_dim)
     with torch.no_grad():
-        want = anchored.model.posture_offset(torch.from_numpy(style_anim)).numpy()
-    assert np.abs(want).max() > 1.0 and np.abs(offset - want).max() <= TOL
+        mu, logvar, offset = StyleEncoderGraph(ws.model)(style_anim)
+        want_mu, want_logvar = ws.model.encode_style(style_anim)
+        raw = ws.model.posture_offset(style_anim)
+    assert not ws.model.posture_anchor and raw.abs().max() > 0.1 and offset.shape == raw.shape
+    assert torch.all(offset == 0) and torch.equal(mu, want_mu) and torch.equal(logvar, want_logvar)
 
 
 @pytest.mark.parametrize("args,match", [([], "no output folder"), (["opset=16"], "opset must be 17"),

@@ -128,15 +128,24 @@ def _wait_for_checkpoint(path: Path, proc: subprocess.Popen, minimum: int, timeo
     raise AssertionError("no checkpoint written in time")
 
 
+KILL_RUN = ("train.iters=24", "train.checkpoint_every=2")
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(features, tmp_path_factory) -> dict:
+    """The checkpoint of the kill tests' run left alone (one run for both signals)."""
+    folder = tmp_path_factory.mktemp("uninterrupted")
+    _params_file(features, folder, *KILL_RUN)
+    done = _run(folder, "variant=all")
+    assert done.returncode == 0, done.stderr
+    return read_checkpoint(folder / "models" / "all" / "checkpoint.pt")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-def test_killed_process_resumes_to_the_same_weights(features, tmp_path, sig):
-    _params_file(features, tmp_path, "train.iters=24", "train.checkpoint_every=2")
-    done = _run(tmp_path, "variant=all")
-    assert done.returncode == 0, done.stderr
-    reference = read_checkpoint(tmp_path / "models" / "all" / "checkpoint.pt")
-    (tmp_path / "models" / "all" / "checkpoint.pt").unlink()
-
+def test_killed_process_resumes_to_the_same_weights(features, uninterrupted, tmp_path, sig):
+    _params_file(features, tmp_path, *KILL_RUN)
+    reference = uninterrupted
     proc = _run(tmp_path, "variant=all", wait=False)
     ckpt = tmp_path / "models" / "all" / "checkpoint.pt"
     _wait_for_checkpoint(ckpt, proc, 4)
