@@ -29,6 +29,8 @@ _EPS = 1e-8
 # How the ankle turns once the leg reaches its pin: aim the toe at its own pin, hold the foot's world
 # orientation over the contact (the data's feet keep theirs), or keep the generated local rotation.
 ANKLE_MODES = ("aim_toe", "hold", "free")
+# Where a pin stands: where its contact run began, or at the joint's mean position over the frames it holds.
+PIN_AT = ("start", "mean")
 
 
 @dataclass(frozen=True)
@@ -77,8 +79,8 @@ def pin_targets(pos: np.ndarray, contact: np.ndarray, max_drift: float, at: str 
     `max_drift` from its position there; it stands at that first position (`at="start"`) or at the joint's
     mean position over the frames it holds (`at="mean"`: where the network put the foot on average, so a take
     that starts from another pose keeps the stance the network gave it)."""
-    if at not in ("start", "mean"):
-        raise ValueError(f"pin position must be 'start' or 'mean', not {at!r}")
+    if at not in PIN_AT:
+        raise ValueError(f"pin position must be one of {PIN_AT}, not {at!r}")
     out = pos.copy()
     frames = len(pos)
     t = 0
@@ -193,28 +195,29 @@ def foot_lock(quats: np.ndarray, positions: np.ndarray, names: Sequence[str], pa
     ankle = str(cfg.get("ankle", "aim_toe"))
     if ankle not in ANKLE_MODES:
         raise UserError(f"generate.foot_lock.ankle must be one of {', '.join(ANKLE_MODES)}, not {ankle!r}")
-    if pin_at not in ("start", "mean"):
-        raise UserError(f"generate.foot_lock.pin_at must be start or mean, not {pin_at!r}")
+    if pin_at not in PIN_AT:
+        raise UserError(f"generate.foot_lock.pin_at must be one of {', '.join(PIN_AT)}, not {pin_at!r}")
     lq = np.asarray(quats, dtype=np.float64).copy()
     for leg in legs:
         gq, gp = fk(lq, positions, parents)
-        pins, contacts = {}, {}
-        for joint in (leg.ankle, leg.toe):
-            track = gp[:, joint]
-            contacts[joint] = contact_frames(track, dt, height, speed)
-            eased = ease(pin_targets(track, contacts[joint], drift, pin_at), blend)
-            pins[joint] = step_lift(eased, dt, lift, speed)
+        def pinned(joint: int) -> tuple[np.ndarray, np.ndarray]:
+            """The joint's pins (eased, lifted on steps) and its contact frames."""
+            contact = contact_frames(gp[:, joint], dt, height, speed)
+            return step_lift(ease(pin_targets(gp[:, joint], contact, drift, pin_at), blend), dt, lift, speed), contact
+
+        ankle_pins, contact = pinned(leg.ankle)
+        toe_pins = pinned(leg.toe)[0] if ankle == "aim_toe" else None
         # the foot's world orientation over each of the ankle's contact runs (one per run: it is not renewed
         # with the position pins), taken before the IK turns the shin
-        held = rot.quat_normalize(ease(pin_targets(rot.quat_unroll(gq[:, leg.ankle]), contacts[leg.ankle], np.inf,
-                                                   pin_at), blend)) if ankle == "hold" else None
-        lq = two_bone_ik(gq, gp, lq, leg, pins[leg.ankle], parents)
+        held = rot.quat_normalize(ease(pin_targets(rot.quat_unroll(gq[:, leg.ankle]), contact, np.inf, pin_at),
+                                       blend)) if ankle == "hold" else None
+        lq = two_bone_ik(gq, gp, lq, leg, ankle_pins, parents)
         if ankle == "free":  # the ankle keeps its generated local rotation: the toe follows the shin
             continue
         gq, gp = fk(lq, positions, parents)
-        if held is None:
+        if toe_pins is not None:
             # turn the ankle (in world space) so that the toe meets its pin, then back into the knee's space
-            turn = rot.quat_between(gp[:, leg.toe] - gp[:, leg.ankle], pins[leg.toe] - gp[:, leg.ankle])
+            turn = rot.quat_between(gp[:, leg.toe] - gp[:, leg.ankle], toe_pins - gp[:, leg.ankle])
             held = rot.quat_mul(turn, gq[:, leg.ankle])
         else:
             # the turn's part about the hip-ankle axis swivels the whole leg at the hip (the ankle, on that
