@@ -92,3 +92,40 @@ def test_fk_joints_are_the_columns_of_fk_to_the_bit() -> None:
     gq, gp = fk(quats, pos, skel.parents)
     sq, sp = fk_joints(quats, pos, skel.parents, joints)
     assert np.array_equal(sq, gq[:, joints]) and np.array_equal(sp, gp[:, joints])
+
+
+def _fk_joint_loop(quats: np.ndarray, pos: np.ndarray, parents: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """FK one joint at a time through `quat_mul` and `quat_rotate` (what `fk` computes a level at a time)."""
+    gq, gp = np.empty_like(quats), np.empty_like(pos)
+    for j, p in enumerate(parents):
+        if p < 0:
+            gq[..., j, :], gp[..., j, :] = quats[..., j, :], pos[..., j, :]
+        else:
+            gq[..., j, :] = R.quat_mul(gq[..., p, :], quats[..., j, :])
+            gp[..., j, :] = gp[..., p, :] + R.quat_rotate(gq[..., p, :], pos[..., j, :])
+    return gq, gp
+
+
+def test_level_fk_equals_the_joint_loop_to_the_bit() -> None:
+    """75 joints, float64 and float32, leading axes of any rank (none, frames, batch x frames), two roots."""
+    from pipeline.data.zeggs_skeleton import zeggs_skeleton
+
+    skel = zeggs_skeleton()
+    rng = np.random.default_rng(5)
+    for parents in (list(skel.parents), PARENTS + [-1, 9, 10]):
+        for lead in ((), (7,), (2, 5)):
+            quats = R.quat_normalize(rng.normal(size=lead + (len(parents), 4)))
+            pos = rng.normal(scale=10.0, size=lead + (len(parents), 3))
+            for dtype in (np.float64, np.float32):
+                q, p = quats.astype(dtype), pos.astype(dtype)
+                gq, gp = fk(q, p, parents)
+                rq, rp = _fk_joint_loop(q, p, parents)
+                assert gq.dtype == dtype and gq.flags.c_contiguous and gp.flags.c_contiguous
+                assert np.array_equal(gq, rq) and np.array_equal(gp, rp), (lead, dtype)
+
+
+def test_cross_is_numpys_to_the_bit() -> None:
+    rng = np.random.default_rng(6)
+    a, b = rng.normal(size=(50, 4, 3)), rng.normal(size=(50, 4, 3))
+    assert np.array_equal(R.cross(a, b), np.cross(a, b))
+    assert np.array_equal(R.cross(a[0, 0], b[:, 1]), np.cross(a[0, 0], b[:, 1]))
