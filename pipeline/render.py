@@ -165,17 +165,22 @@ class _Scene:
                 ax.set_xlim(-half, half)
                 ax.set_ylim(*ylim)
                 ax.axhline(ground, color="0.75", lw=max(1.0, 0.004 * height))
+                # below the figure (zorder 1 < the lines' 2): a full draw then paints what the blit below does
                 ax.text(0.03, 0.97, vname, transform=ax.transAxes, fontsize=max(6, 0.03 * height), color="0.5",
-                        va="top")
-                lines = LineCollection([], capstyle="round", joinstyle="round")
+                        va="top", zorder=1)
+                lines = LineCollection([], capstyle="round", joinstyle="round", animated=True)
                 ax.add_collection(lines)
                 self.artists.append(dict(clip=i, lines=lines, sx=sx, sign=sign, depth=depth_axis, bones=bones,
                                          centre=tracks[i][v],
                                          widths=np.concatenate([widths, dot_w[dots]]), depth_scale=FADE_DEPTH * body,
                                          dot_len=1.0 * span / view_h,
-                                         colours=np.concatenate([colours, dot_c[dots]]), dots=dots))
+                                         colours=np.concatenate([colours, dot_c[dots]]), dots=dots, ax=ax))
         self.clock = self.fig.text(0.995, 0.5 * foot_px / H, "", fontsize=max(6, 0.03 * height), color="0.4",
-                                   va="center", ha="right")
+                                   va="center", ha="right", animated=True)
+        # Titles, ground lines and labels never change: drawn once, then each frame restores them and
+        # paints only the figures and the clock (matplotlib's blitting; a full redraw re-lays out every text).
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(self.fig.bbox)
 
     def draw(self, k: int, t: float) -> bytes:
         """Pose every view at output frame k (time t); return the RGBA pixels."""
@@ -199,7 +204,10 @@ class _Scene:
             a["lines"].set_linewidth(a["widths"][order])
             a["lines"].set_color(col[order])
         self.clock.set_text(f"{t:5.2f} s")
-        self.canvas.draw()
+        self.canvas.restore_region(self.background)
+        for a in self.artists:
+            a["ax"].draw_artist(a["lines"])
+        self.fig.draw_artist(self.clock)
         return bytes(self.canvas.buffer_rgba())
 
 

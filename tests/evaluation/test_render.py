@@ -198,3 +198,21 @@ def test_bad_input_is_one_line_and_leaves_no_output(problem: str, clip: Path, tm
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and str(culprit) in err[0]
     assert not (tmp_path / "res").exists() or not any((tmp_path / "res").iterdir())
+
+
+def test_blitted_frames_equal_full_redraws(clip: Path) -> None:
+    """Each frame restores the static background and paints only the figures and the clock: the pixels of
+    redrawing the whole figure, byte for byte (two panels, so the layers of both overlap the labels)."""
+    clips = [R.load_clip(clip, "a"), R.load_clip(clip, "b")]
+    t = np.arange(20) / 30.0
+    index = [np.minimum(np.round(t * c.fps).astype(int), c.points.shape[0] - 1) for c in clips]
+    scene = R._Scene(clips, index, 240, 30.0)
+    blitted = [scene.draw(k, t[k]) for k in range(len(t))]
+    for a in scene.artists:
+        a["lines"].set_animated(False)
+    scene.clock.set_animated(False)
+    for k in range(len(t)):
+        scene.draw(k, t[k])
+        scene.canvas.draw()
+        assert bytes(scene.canvas.buffer_rgba()) == blitted[k], k
+    assert len(set(blitted)) > 10  # the figure moves
