@@ -701,6 +701,7 @@ generate:
   loop_threads: 1
   label_window: 512
   stage:
+    workers: 2
     seeds: 2
     temperature: 1.0
     first_pose: mean

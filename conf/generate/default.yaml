@@ -56,6 +56,7 @@ loop_threads: 1        # threads inside the per-frame loop (small matmuls; see b
 label_window: 512      # frames per training window when building the label table
 # The DVC stages: python -m pipeline.stages.generate set=heldout|unseen
 stage:
+  workers: 2           # processes generating jobs side by side (the cores split between them; 1: in this one)
   seeds: 2             # seeds per (take, style example): seed, seed + 1, ...
   temperature: 1.0
   first_pose: mean     # evaluation starts every take from the training mean pose (docs/findings.md)

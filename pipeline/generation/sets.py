@@ -15,16 +15,18 @@ first frame would hide a decoder that ignores the style). Outputs go to `<paths.
 from __future__ import annotations
 
 import logging
+import multiprocessing as mp
 import sys
 from pathlib import Path
 from typing import Any, Mapping
 
 import pandas as pd
+import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from pipeline.errors import UserError
-from pipeline.generation.generator import Generator
+from pipeline.generation.generator import Generator, set_threads
 from pipeline.io import atomic_dir
 
 log = logging.getLogger(__name__)
@@ -75,39 +77,81 @@ def plan(manifest: pd.DataFrame, set_cfg: Mapping[str, Any]) -> list[dict[str, A
     return jobs
 
 
+def _job_rows(gen: Generator, job: Mapping[str, Any], st: Mapping[str, Any], seed: int, model: str,
+              checkpoint: str, into: Path) -> list[dict[str, Any]]:
+    """Generate one job's seeds into `into` (BVH, WAV, embedding per seed); its manifest rows."""
+    audio, style = job["audio"], job["style"]
+    start, stop = central_window(int(style["frames"]), int(st["style_max_frames"]))
+    results = gen.generate(audio["wav"], [style["bvh"]], frames=f"{start} {stop}", temperature=float(st["temperature"]),
+                           seed=seed, samples=int(st["seeds"]), first_pose=str(st["first_pose"]), weights=[1.0],
+                           transitions=[])
+    rows = []
+    for res in results:
+        name = f"{audio['take']}__{job['condition']}__s{res.seed}.bvh"
+        gen.write([res], into / name, audio["wav"], into=into)
+        rows.append({"file": name, "take": audio["take"], "label": audio["style"], "audio": audio["wav"],
+                     "condition": job["condition"], "style": style["bvh"], "style_take": style["take"],
+                     "style_split": style["split"], "style_start": start, "style_stop": stop, "model": model,
+                     "checkpoint": checkpoint, "seed": res.seed, "temperature": float(st["temperature"]),
+                     "first_pose": str(st["first_pose"])})
+    return rows
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(checkpoint: str, options: dict[str, Any], threads: int) -> None:
+    # Only the arguments are kept: a failing Generator built here would kill the worker, and the pool would
+    # restart it for ever; built in the first job, its error reaches the parent as that job's exception.
+    set_threads(threads)
+    _WORKER.update(checkpoint=checkpoint, options=options)
+
+
+def _worker_job(args: tuple[Mapping[str, Any], Mapping[str, Any], int, str, str]) -> list[dict[str, Any]]:
+    if "gen" not in _WORKER:
+        _WORKER["gen"] = Generator(_WORKER["checkpoint"], _WORKER["options"])
+    job, st, seed, model, into = args
+    return _job_rows(_WORKER["gen"], job, st, seed, model, _WORKER["checkpoint"], Path(into))
+
+
 def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
-    """Generate one output set; returns its manifest."""
+    """Generate one output set; returns its manifest.
+
+    With `stage.workers` > 1 the jobs run in that many processes, the cores split between them. Each job is
+    seeded on its own and the per-frame loop runs on one thread either way; only the batched products (speech
+    encoding, decoding the poses) split across fewer threads, which moves some values by the last printed
+    digit of the BVH (4e-5 at most on the default run). The same settings on the same machine give the same
+    files.
+    """
     g = cfg.generate
-    st = g.stage
-    set_cfg = OmegaConf.to_container(st.sets[set_name], resolve=True)
+    st = OmegaConf.to_container(g.stage, resolve=True)
+    set_cfg = st["sets"][set_name]
     processed = Path(cfg.paths.processed)
     manifest_path = processed / "manifest.csv"
     if not manifest_path.is_file():
         raise UserError("manifest not found (run the ingest stage first)", manifest_path)
     manifest = pd.read_csv(manifest_path)
     checkpoint = Path(cfg.paths.models) / str(set_cfg["model"]) / "checkpoint.pt"
-    gen = Generator(checkpoint, g)
+    gen = Generator(checkpoint, g)  # here too: a bad checkpoint or option is reported before any work
     jobs = plan(manifest, set_cfg)
-    seeds = int(st.seeds)
+    workers = max(1, min(int(st.get("workers", 1)), len(jobs)))
     out_dir = Path(cfg.paths.outputs) / set_name
-    rows = []
+    rows: list[dict[str, Any]] = []
     with atomic_dir(out_dir) as tmp:
-        for job in tqdm(jobs, desc=f"generate@{set_name}", unit="job", file=sys.stderr):
-            audio, style = job["audio"], job["style"]
-            start, stop = central_window(int(style["frames"]), int(st.style_max_frames))
-            frames = f"{start} {stop}"
-            results = gen.generate(audio["wav"], [style["bvh"]], frames=frames, temperature=float(st.temperature),
-                                   seed=int(cfg.seed), samples=seeds, first_pose=str(st.first_pose),
-                                   weights=[1.0], transitions=[])
-            for res in results:
-                name = f"{audio['take']}__{job['condition']}__s{res.seed}.bvh"
-                gen.write([res], tmp / name, audio["wav"], into=tmp)
-                rows.append({"file": name, "take": audio["take"], "label": audio["style"], "audio": audio["wav"],
-                             "condition": job["condition"], "style": style["bvh"], "style_take": style["take"],
-                             "style_split": style["split"], "style_start": start, "style_stop": stop,
-                             "model": set_cfg["model"],
-                             "checkpoint": str(checkpoint), "seed": res.seed, "temperature": float(st.temperature),
-                             "first_pose": str(st.first_pose)})
+        # closed on an error too, so that the error starts a line of its own
+        with tqdm(total=len(jobs), desc=f"generate@{set_name}", unit="job", file=sys.stderr) as bar:
+            if workers == 1:
+                for job in jobs:
+                    rows += _job_rows(gen, job, st, int(cfg.seed), str(set_cfg["model"]), str(checkpoint), tmp)
+                    bar.update()
+            else:
+                options = OmegaConf.to_container(g)
+                threads = max(1, torch.get_num_threads() // workers)
+                tasks = [(job, st, int(cfg.seed), str(set_cfg["model"]), str(tmp)) for job in jobs]
+                with mp.get_context("spawn").Pool(workers, _worker_init, (str(checkpoint), options, threads)) as pool:
+                    for part in pool.imap(_worker_job, tasks):  # in job order
+                        rows += part
+                        bar.update()
         table = pd.DataFrame(rows, columns=MANIFEST_COLUMNS)
         table.to_csv(tmp / "manifest.csv", index=False)
     log.info("generate@%s: %d takes in %s", set_name, len(table), out_dir)

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -90,6 +92,48 @@ def test_stage_errors(corpus, tmp_path) -> None:
     jobs = plan(pd.read_csv(corpus / "processed" / "manifest.csv"), {"takes": "heldout", "other_from": "heldout",
                                                                      "other_fallback": None})
     assert [j["audio"]["take"] for j in jobs if j["condition"] == "other"] == ["002_Happy_1", "003_Happy_2"]
+
+
+def _outputs(corpus, dest, *extra) -> dict[str, Path]:
+    args = [a for a in _args(corpus, "heldout") if not a.startswith("paths.outputs=")]
+    main(args + [f"paths.outputs={dest}", *extra])
+    return {p.name: p for p in sorted((dest / "heldout").iterdir())}
+
+
+def test_worker_processes_write_the_files_of_one_process(corpus, tmp_path) -> None:
+    """The same files in the same order; the motion equal up to the last printed digit, where the batched
+    products of a process with fewer threads may round differently."""
+    one = _outputs(corpus, tmp_path / "one", "generate.stage.workers=1")
+    two = _outputs(corpus, tmp_path / "two", "generate.stage.workers=2")
+    assert list(one) == list(two) and len(one) == 1 + 3 * 14  # manifest + BVH, WAV, embedding per file
+    assert one["manifest.csv"].read_text() == two["manifest.csv"].read_text().replace("/two/", "/one/")
+    for name, path in one.items():
+        if name.endswith(".bvh"):
+            a, b = bvh_mod.read_bvh(path), bvh_mod.read_bvh(two[name])
+            assert a.names == b.names and np.allclose(a.motion, b.motion, rtol=0, atol=1e-4), name
+        elif name.endswith(".npy"):
+            assert np.array_equal(np.load(path), np.load(two[name])), name
+        elif name.endswith(".wav"):
+            assert path.read_bytes() == two[name].read_bytes(), name
+
+
+def test_a_job_failing_in_a_worker_is_one_line_and_leaves_nothing(corpus, tmp_path, capsys) -> None:
+    bad = tmp_path / "corpus"
+    shutil.copytree(corpus / "processed", bad / "processed")
+    manifest = pd.read_csv(bad / "processed" / "manifest.csv")
+    broken = tmp_path / "broken.bvh"
+    broken.write_text("HIERARCHY\nROOT Hips\n{\n")
+    manifest.loc[manifest["take"] == "003_Happy_2", "bvh"] = str(broken)  # a later job's style example
+    manifest.to_csv(bad / "processed" / "manifest.csv", index=False)
+    args = [a for a in _args(corpus, "heldout") if not a.startswith(("paths.outputs=", "paths.processed="))]
+    with pytest.raises(SystemExit) as exc:
+        main(args + [f"paths.processed={bad / 'processed'}", f"paths.outputs={tmp_path / 'o'}",
+                     "generate.stage.workers=2"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    errors = [ln for ln in err.splitlines() if ln.startswith("error:")]  # beside the log and tqdm's bar
+    assert len(errors) == 1 and str(broken) in errors[0] and "Traceback" not in err
+    assert not list((tmp_path / "o").glob("*"))  # no output set, no temporary folder
 
 
 def test_central_window() -> None:
