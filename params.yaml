@@ -41,6 +41,7 @@ synth:
   - 22.0
   - 28.0
   sample_rate: 48000
+  workers: 2
   voice: formant
   timing: events
   acoustic_onset:

@@ -5,6 +5,7 @@ takes_per_style: 3
 heldout_per_style: 1
 take_seconds: [22.0, 28.0]
 sample_rate: 48000
+workers: 2                         # processes synthesizing takes side by side (each take has its own seeded streams)
 # Who speaks the corpus: `formant` (pipeline/data/speech_synth.py, a source-filter voice of its own plan) or
 # `espeak` (pipeline/data/espeak.py, the espeak-ng engine timed by its word and phoneme events).
 voice: formant

@@ -29,9 +29,11 @@ hands drift apart); legs are solved the same way to ankles fixed on the ground (
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
+import multiprocessing as mp
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -742,6 +744,49 @@ def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapp
     return params, wave, events, take
 
 
+def _write_take(job: tuple) -> tuple[str, dict[str, Any], dict[str, Any]]:
+    """Synthesize take `number` and write its BVH and WAV into `out_dir`; its info.csv row and its
+    style_params.json entry."""
+    number, style, k, n_takes, n_held, style_params, synth, seed, fps, out_dir = job
+    motion = synth["motion"]
+    sr = int(synth["sample_rate"])
+    skel = zeggs_skeleton(standing_hips_height(zeggs_skeleton(), float(motion["knee_reach"])))
+    name = f"{number:03d}_{style}_{k}_x_1_0"
+    params, wave, events, take = synthesize_take(skel, style_params, synth, seed, number, fps)
+    n_frames = take.quats.shape[0]
+    bvh = local_to_bvh(skel.names, skel.parents, skel.offsets, take.quats, take.positions, 1.0 / fps)
+    write_bvh(Path(out_dir) / f"{name}.bvh", bvh)
+    sf.write(Path(out_dir) / f"{name}.wav", wave, sr, subtype="PCM_16")
+    validation = k >= n_takes - n_held
+    row = {
+        "audio_filename": f"{name}.wav",
+        "audio_start_time": timecode(0.0, 30),
+        "audio_end_time": timecode(wave.size / sr, 30),
+        "audio_duration": timecode(wave.size / sr, 30),
+        "anim_start_time": timecode(0.0, 60),
+        "anim_end_time": timecode(n_frames / fps, 60),
+        "anim_duration": timecode(n_frames / fps, 60),
+        "style": style,
+        "capture_session": 1,
+        "anim_bvh": f"{name}.bvh",
+        "validation": "TRUE" if validation else "FALSE",
+    }
+    entry = {
+        "style": style,
+        "take_index": k,
+        "validation": validation,
+        "frames": n_frames,
+        "seconds": n_frames / fps,
+        "params": params,
+        "measured": take.measured,
+        "strokes": {"hit_s": take.strokes[:, 0], "right": take.strokes[:, 1], "left": take.strokes[:, 2],
+                    "amplitude": take.strokes[:, 3]},
+        "stressed_onsets_s": events.onset[events.stress],
+        "speech": events.to_dict(),
+    }
+    return name, row, _plain(entry)
+
+
 def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[str], seed: int, fps: float) -> None:
     """Write the whole corpus into the (empty) folder `out_dir`."""
     table = style_table(synth, styles)
@@ -753,42 +798,21 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
     sr = int(synth["sample_rate"])
     motion = synth["motion"]
     rows, takes_json = [], {}
-    skel = zeggs_skeleton(standing_hips_height(zeggs_skeleton(), float(motion["knee_reach"])))
     plan = [(style, k) for style in styles for k in range(n_takes)]
-    for number, (style, k) in enumerate(tqdm(plan, desc="synthesize", unit="take", disable=None), start=1):
-        name = f"{number:03d}_{style}_{k}_x_1_0"
-        params, wave, events, take = synthesize_take(skel, table[style], synth, seed, number, fps)
-        n_frames = take.quats.shape[0]
-        bvh = local_to_bvh(skel.names, skel.parents, skel.offsets, take.quats, take.positions, 1.0 / fps)
-        write_bvh(out_dir / f"{name}.bvh", bvh)
-        sf.write(out_dir / f"{name}.wav", wave, sr, subtype="PCM_16")
-        validation = k >= n_takes - n_held
-        rows.append({
-            "audio_filename": f"{name}.wav",
-            "audio_start_time": timecode(0.0, 30),
-            "audio_end_time": timecode(wave.size / sr, 30),
-            "audio_duration": timecode(wave.size / sr, 30),
-            "anim_start_time": timecode(0.0, 60),
-            "anim_end_time": timecode(n_frames / fps, 60),
-            "anim_duration": timecode(n_frames / fps, 60),
-            "style": style,
-            "capture_session": 1,
-            "anim_bvh": f"{name}.bvh",
-            "validation": "TRUE" if validation else "FALSE",
-        })
-        takes_json[name] = {
-            "style": style,
-            "take_index": k,
-            "validation": validation,
-            "frames": n_frames,
-            "seconds": n_frames / fps,
-            "params": params,
-            "measured": take.measured,
-            "strokes": {"hit_s": take.strokes[:, 0], "right": take.strokes[:, 1], "left": take.strokes[:, 2],
-                        "amplitude": take.strokes[:, 3]},
-            "stressed_onsets_s": events.onset[events.stress],
-            "speech": events.to_dict(),
-        }
+    jobs = [(number, style, k, n_takes, n_held, table[style], synth, seed, fps, str(out_dir))
+            for number, (style, k) in enumerate(plan, start=1)]
+    workers = max(1, min(int(synth.get("workers", 1)), len(jobs)))
+    with contextlib.ExitStack() as stack:
+        bar = stack.enter_context(tqdm(total=len(jobs), desc="synthesize", unit="take", disable=None))
+        if workers == 1:
+            done = map(_write_take, jobs)
+        else:  # every take draws from its own seeded streams, so the files do not depend on who wrote them
+            pool = stack.enter_context(mp.get_context("spawn").Pool(workers))
+            done = pool.imap(_write_take, jobs)
+        for name, row, entry in done:
+            rows.append(row)
+            takes_json[name] = entry
+            bar.update()
     pd.DataFrame(rows).to_csv(out_dir / "info.csv", index=False)
     meta = {
         "generator": "pipeline.data.synthetic",

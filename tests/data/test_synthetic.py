@@ -111,8 +111,10 @@ def test_wav_is_48k_mono_16bit_and_as_long_as_the_motion(corpus):
 
 
 def test_same_params_give_byte_identical_files_and_another_seed_differs(corpus, tmp_path):
+    """Also with the takes written by one process instead of the configured two (`synth.workers`)."""
     again = tmp_path / "again"
-    syn.run(_cfg(again))
+    syn.run(_cfg(again, extra=["synth.workers=1"]))
+    assert sorted(p.name for p in corpus.iterdir()) == sorted(p.name for p in again.iterdir())
     for path in sorted(corpus.iterdir()):
         assert path.read_bytes() == (again / path.name).read_bytes(), path.name
     other = tmp_path / "other"
