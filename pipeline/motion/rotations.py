@@ -198,12 +198,14 @@ def quat_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     u = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), _EPS)
     v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), _EPS)
     w = 1.0 + np.sum(u * v, axis=-1, keepdims=True)
-    xyz = np.cross(u, v)
-    # Opposite directions: any axis perpendicular to u works; pick one away from u's dominant axis.
-    opposite = w[..., 0] < 1e-8
+    xyz = cross(u, v)
+    # Opposite directions: any axis perpendicular to u works; pick one away from u's dominant axis. Only where
+    # u x v vanishes too: nearly opposite directions (w ~ |u x v|^2 / 2, under 1e-8 within 1.4e-4 rad of
+    # opposite) still have their own axis, and the formula above is accurate there.
+    opposite = (w[..., 0] < 1e-8) & (np.linalg.norm(xyz, axis=-1) < 1e-8)
     if np.any(opposite):
         alt = np.where(np.abs(u[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
-        perp = np.cross(u, alt)
+        perp = cross(u, alt)
         xyz = np.where(opposite[..., None], perp, xyz)
         w = np.where(opposite[..., None], 0.0, w)
     return quat_normalize(np.concatenate([w, xyz], axis=-1))

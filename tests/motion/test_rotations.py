@@ -96,6 +96,16 @@ def test_between_takes_u_to_v(u: np.ndarray, v: np.ndarray) -> None:
     np.testing.assert_allclose(R.quat_rotate(q, un), vn, atol=1e-7)
 
 
+def test_between_nearly_and_exactly_opposite_directions() -> None:
+    """1.4e-5 rad from opposite (found by hypothesis: the opposite fallback took it as exactly opposite, 1e-5
+    off) and exactly opposite (any perpendicular axis)."""
+    u = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.3, -0.4, 0.5]])
+    v = np.array([[-1.0, 1e-5, 1e-5], [0.0, -1.0, 0.0], [-0.3, 0.4, -0.5]])
+    vn = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    un = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    np.testing.assert_allclose(R.quat_rotate(R.quat_between(u, v), un), vn, atol=1e-9)
+
+
 @settings(deadline=None)
 @given(quat_arrays, arrays(np.float64, (7, 3), elements=st.floats(-1.8, 1.8)))
 def test_torch_matches_numpy_and_roma(q: np.ndarray, v: np.ndarray) -> None:
