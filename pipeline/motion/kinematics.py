@@ -1,14 +1,15 @@
-"""Forward kinematics over a joint hierarchy, in numpy and (differentiably) in torch."""
+"""Forward kinematics over a joint hierarchy in numpy (the differentiable torch version: `kinematics_torch`).
+
+No torch import here: the features and synthesize stages (and their worker processes) need only numpy.
+"""
 from __future__ import annotations
 
 from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
-import torch
 
 from pipeline.motion import rotations as rot
-from pipeline.motion import torch_rotations as trot
 
 
 def fk(local_quats: np.ndarray, local_pos: np.ndarray, parents: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -85,31 +86,3 @@ def depth_levels(parents: Sequence[int]) -> list[list[int]]:
             raise ValueError(f"joint {j} has parent {p}: parents must precede their children")
         depth.append(0 if p < 0 else depth[p] + 1)
     return [[j for j, d in enumerate(depth) if d == level] for level in range(max(depth, default=-1) + 1)]
-
-
-def fk_torch(
-    local_quats: torch.Tensor, local_pos: torch.Tensor, parents: Sequence[int]
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Differentiable forward kinematics; same contract as `fk`.
-
-    Joints of one depth are composed together (13 steps for the 75-joint ZEGGS skeleton instead of 75):
-    fewer, larger kernels, and one gradient scatter per level rather than a full-size one per joint.
-    """
-    levels = depth_levels(parents)
-    device = local_quats.device
-    slot = {j: i for group in levels for i, j in enumerate(group)}
-    gq: torch.Tensor | None = None
-    gp: torch.Tensor | None = None
-    out_q, out_p = [], []
-    for group in levels:
-        idx = torch.tensor(group, device=device)
-        q, p = local_quats.index_select(-2, idx), local_pos.index_select(-2, idx)
-        if gq is not None and gp is not None:
-            par = torch.tensor([slot[parents[j]] for j in group], device=device)
-            pq, pp = gq.index_select(-2, par), gp.index_select(-2, par)
-            q, p = trot.quat_mul(pq, q), pp + trot.quat_rotate(pq, p)
-        gq, gp = q, p
-        out_q.append(q)
-        out_p.append(p)
-    inverse = torch.argsort(torch.tensor([j for group in levels for j in group], device=device))
-    return torch.cat(out_q, -2).index_select(-2, inverse), torch.cat(out_p, -2).index_select(-2, inverse)

@@ -7,7 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.motion import rotations as R
-from pipeline.motion.kinematics import fk, fk_joints, fk_torch
+from pipeline.motion.kinematics import fk, fk_joints
+from pipeline.motion.kinematics_torch import fk_torch
 from pipeline.motion.mirror import mirror
 from pipeline.motion.skeleton import Skeleton, mirror_indices
 
