@@ -36,6 +36,7 @@ stages:
         - pipeline/stages/__init__.py
         - pipeline/stages/synthesize.py
         - pipeline/assets/words
+        - pipeline/workers.py
       params:
         - seed
         - synth
@@ -124,6 +125,7 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/features.py
       - ${paths.processed}/manifest.csv
+      - pipeline/workers.py
     params:
       - audio
       - features
@@ -287,6 +289,7 @@ stages:
         - ${paths.processed}/manifest.csv
         - ${data.raw_dir}
         - ${paths.models}/${item.model}/checkpoint.pt
+        - pipeline/workers.py
       params:
         - seed
         - generate
@@ -355,6 +358,7 @@ stages:
       - ${paths.outputs}/heldout
       - ${paths.outputs}/unseen
       - pipeline/assets/ljspeech
+      - pipeline/workers.py
     params:
       - evaluate
       - generate

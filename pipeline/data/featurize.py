@@ -27,6 +27,7 @@ from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.resample import resample
 from pipeline.motion.features import BLOCKS, block_slices, extract, output_dim
 from pipeline.motion.mirror import mirror
+from pipeline.workers import worker_count
 
 log = logging.getLogger(__name__)
 
@@ -266,7 +267,7 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     _check_audio_std(audio_std)  # before minutes of extraction, not after
     manifest = pd.read_csv(manifest_path)
     rows = manifest.to_dict("records")
-    workers = max(1, min(int(cfg["features"]["workers"]), len(rows)))
+    workers = worker_count(cfg["features"]["workers"], "features.workers", len(rows))
     jobs = [(r, cfg) for r in rows]
     clips: list[Clip] = []
     bar = tqdm(total=len(rows), desc="features", unit="take", file=sys.stderr)

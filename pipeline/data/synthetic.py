@@ -54,6 +54,7 @@ from pipeline.io import atomic_dir
 from pipeline.motion import rotations as rot
 from pipeline.motion.bvh import local_to_bvh, write_bvh
 from pipeline.motion.skeleton import Skeleton
+from pipeline.workers import worker_count
 
 log = logging.getLogger(__name__)
 
@@ -801,7 +802,7 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
     plan = [(style, k) for style in styles for k in range(n_takes)]
     jobs = [(number, style, k, n_takes, n_held, table[style], synth, seed, fps, str(out_dir))
             for number, (style, k) in enumerate(plan, start=1)]
-    workers = max(1, min(int(synth.get("workers", 1)), len(jobs)))
+    workers = worker_count(synth.get("workers", 1), "synth.workers", len(jobs))
     with contextlib.ExitStack() as stack:
         bar = stack.enter_context(tqdm(total=len(jobs), desc="synthesize", unit="take", disable=None))
         if workers == 1:

@@ -28,6 +28,7 @@ from tqdm import tqdm
 from pipeline.errors import UserError
 from pipeline.generation.generator import Generator, set_threads
 from pipeline.io import atomic_dir
+from pipeline.workers import worker_count
 
 log = logging.getLogger(__name__)
 
@@ -134,7 +135,7 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
     checkpoint = Path(cfg.paths.models) / str(set_cfg["model"]) / "checkpoint.pt"
     gen = Generator(checkpoint, g)  # here too: a bad checkpoint or option is reported before any work
     jobs = plan(manifest, set_cfg)
-    workers = max(1, min(int(st.get("workers", 1)), len(jobs)))
+    workers = worker_count(st.get("workers", 1), "generate.stage.workers", len(jobs))
     out_dir = Path(cfg.paths.outputs) / set_name
     rows: list[dict[str, Any]] = []
     with atomic_dir(out_dir) as tmp:
