@@ -32,6 +32,7 @@ stages:
         - pipeline/motion/__init__.py
         - pipeline/motion/bvh.py
         - pipeline/motion/rotations.py
+        - pipeline/motion/quat_parts.py
         - pipeline/motion/skeleton.py
         - pipeline/stages/__init__.py
         - pipeline/stages/synthesize.py
@@ -87,6 +88,7 @@ stages:
       - pipeline/motion/bvh.py
       - pipeline/motion/mirror.py
       - pipeline/motion/rotations.py
+      - pipeline/motion/quat_parts.py
       - pipeline/motion/skeleton.py
       - pipeline/stages/__init__.py
       - pipeline/stages/ingest.py
@@ -120,6 +122,7 @@ stages:
       - pipeline/motion/kinematics.py
       - pipeline/motion/mirror.py
       - pipeline/motion/rotations.py
+      - pipeline/motion/quat_parts.py
       - pipeline/motion/skeleton.py
       - pipeline/motion/torch_rotations.py
       - pipeline/stages/__init__.py
@@ -166,6 +169,7 @@ stages:
       - pipeline/motion/features.py
       - pipeline/motion/kinematics.py
       - pipeline/motion/rotations.py
+      - pipeline/motion/quat_parts.py
       - pipeline/motion/torch_rotations.py
       - pipeline/stages/__init__.py
       - pipeline/stages/train.py
@@ -231,6 +235,7 @@ stages:
         - pipeline/motion/features.py
         - pipeline/motion/kinematics.py
         - pipeline/motion/rotations.py
+        - pipeline/motion/quat_parts.py
         - pipeline/motion/skeleton.py
         - pipeline/motion/torch_rotations.py
         - pipeline/stages/__init__.py
@@ -282,6 +287,7 @@ stages:
         - pipeline/motion/features.py
         - pipeline/motion/kinematics.py
         - pipeline/motion/rotations.py
+        - pipeline/motion/quat_parts.py
         - pipeline/motion/skeleton.py
         - pipeline/motion/torch_rotations.py
         - pipeline/stages/__init__.py
@@ -343,6 +349,7 @@ stages:
       - pipeline/motion/features.py
       - pipeline/motion/kinematics.py
       - pipeline/motion/rotations.py
+      - pipeline/motion/quat_parts.py
       - pipeline/motion/skeleton.py
       - pipeline/motion/torch_rotations.py
       - pipeline/render.py

@@ -748,10 +748,8 @@ def synthesize_take(skel: Skeleton, style_params: Mapping[str, Any], synth: Mapp
 def _write_take(job: tuple) -> tuple[str, dict[str, Any], dict[str, Any]]:
     """Synthesize take `number` and write its BVH and WAV into `out_dir`; its info.csv row and its
     style_params.json entry."""
-    number, style, k, n_takes, n_held, style_params, synth, seed, fps, out_dir = job
-    motion = synth["motion"]
+    number, style, k, n_takes, n_held, style_params, synth, seed, fps, out_dir, skel = job
     sr = int(synth["sample_rate"])
-    skel = zeggs_skeleton(standing_hips_height(zeggs_skeleton(), float(motion["knee_reach"])))
     name = f"{number:03d}_{style}_{k}_x_1_0"
     params, wave, events, take = synthesize_take(skel, style_params, synth, seed, number, fps)
     n_frames = take.quats.shape[0]
@@ -800,7 +798,8 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
     motion = synth["motion"]
     rows, takes_json = [], {}
     plan = [(style, k) for style in styles for k in range(n_takes)]
-    jobs = [(number, style, k, n_takes, n_held, table[style], synth, seed, fps, str(out_dir))
+    skel = zeggs_skeleton(standing_hips_height(zeggs_skeleton(), float(motion["knee_reach"])))
+    jobs = [(number, style, k, n_takes, n_held, table[style], synth, seed, fps, str(out_dir), skel)
             for number, (style, k) in enumerate(plan, start=1)]
     workers = worker_count(synth.get("workers", 1), "synth.workers", len(jobs))
     with contextlib.ExitStack() as stack:

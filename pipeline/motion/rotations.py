@@ -2,9 +2,9 @@
 
 Euler angles to quaternions is a product of elementary quaternions (checked against scipy's `from_euler` in
 tests/motion/test_rotations.py); quaternions to Euler angles go through `scipy.spatial.transform.Rotation`
-(every axis order and its gimbal-lock handling). The small quaternion algebra is written out here because it
-runs on (frames, joints, 4) arrays in hot paths, where building scipy objects per call would cost more than
-the arithmetic.
+(every axis order and its gimbal-lock handling). The small quaternion algebra (`pipeline.motion.quat_parts`) is
+written out because it runs on (frames, joints, 4) arrays in hot paths, where building scipy objects per call
+would cost more than the arithmetic.
 """
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ import warnings
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from pipeline.motion.quat_parts import cross_parts, mul_parts, rotate_parts
 
 _EPS = 1e-8
 
@@ -23,17 +25,7 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b (apply b, then a)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    return np.stack(mul_parts(tuple(np.moveaxis(a, -1, 0)), tuple(np.moveaxis(b, -1, 0))), axis=-1)
 
 
 def quat_inv(q: np.ndarray) -> np.ndarray:
@@ -43,17 +35,12 @@ def quat_inv(q: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (3): `np.cross`'s arithmetic, without its per-call axis handling."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    return np.stack(cross_parts(tuple(np.moveaxis(a, -1, 0)), tuple(np.moveaxis(b, -1, 0))), axis=-1)
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * cross(u, v)
-    return v + w * t + cross(u, t)
+    return np.stack(rotate_parts(tuple(np.moveaxis(q, -1, 0)), tuple(np.moveaxis(v, -1, 0))), axis=-1)
 
 
 def quat_unroll(q: np.ndarray, axis: int = 0) -> np.ndarray:

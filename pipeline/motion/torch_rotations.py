@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import torch
 
+from pipeline.motion.quat_parts import cross_parts, mul_parts
+
 _EPS = 1e-8
 
 
@@ -18,17 +20,7 @@ def quat_normalize(q: torch.Tensor) -> torch.Tensor:
 
 def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Hamilton product a * b (apply b, then a)."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
+    return torch.stack(mul_parts(a.unbind(-1), b.unbind(-1)), dim=-1)
 
 
 def quat_inv(q: torch.Tensor) -> torch.Tensor:
@@ -40,9 +32,7 @@ def cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Cross product over the last axis (size 3), broadcasting like `*`."""
     # Elementwise rather than torch.linalg.cross: on CPU that kernel (and its backward) is several times
     # slower for the small trailing axis, and it was the training loss's largest single cost.
-    a0, a1, a2 = a.unbind(-1)
-    b0, b1, b2 = b.unbind(-1)
-    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim=-1)
+    return torch.stack(cross_parts(a.unbind(-1), b.unbind(-1)), dim=-1)
 
 
 def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
