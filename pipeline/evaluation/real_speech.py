@@ -56,13 +56,33 @@ def shifted_beat_align(beats: np.ndarray, onsets: np.ndarray, n_frames: int, fps
     if m.size == 0 or a.size == 0 or shifts.size == 0:
         return float("nan")
     moved = np.mod(a[None, :] + shifts[:, None], float(n_frames))             # (S, A)
-    # Shifts in blocks of about `block_elems` distances: the (S, B, A) array at once grows with the cube of the clip
-    # length (12 GB for a 144-s take of the full corpus).
+    # Shifts in blocks of about `block_elems` sorted entries, so that memory stays flat for long takes.
     d2 = np.empty((shifts.size, m.size))                                      # (S, B)
-    block = max(1, block_elems // (m.size * a.size))
+    block = max(1, block_elems // (m.size + a.size))
     for i in range(0, shifts.size, block):
-        d2[i:i + block] = np.min((m[None, :, None] - moved[i:i + block, None, :]) ** 2, axis=2)
+        d2[i:i + block] = nearest_d2(m, moved[i:i + block])
     return float(np.mean(np.exp(-d2 / (2.0 * sigma**2))))
+
+
+def nearest_d2(beats: np.ndarray, onsets: np.ndarray) -> np.ndarray:
+    """(S, B) squared distance from each beat to the nearest onset of each row of `onsets` (S, A).
+
+    Only each beat's two neighbours in the row's sorted onsets are compared, found by one stable sort of onsets
+    and beats together: the same value as the minimum over every onset (subtraction and squaring are monotone),
+    in O(S (A + B) log(A + B)) instead of O(S A B), which took most of the evaluation of 144-s takes.
+    """
+    s, n_on = onsets.shape
+    n_beats = beats.size
+    both = np.concatenate([onsets, np.broadcast_to(beats, (s, n_beats))], axis=1)
+    order = np.argsort(both, axis=1, kind="stable")                  # equal values: onsets before beats
+    onsets_before = np.cumsum(order < n_on, axis=1)                  # onsets at or before each sorted place
+    place = np.empty_like(order)
+    np.put_along_axis(place, order, np.broadcast_to(np.arange(n_on + n_beats), order.shape), axis=1)
+    k = np.take_along_axis(onsets_before, place[:, n_on:], axis=1)  # (S, B) onsets sorted before each beat
+    ranked = np.sort(onsets, axis=1)
+    below = np.take_along_axis(ranked, np.clip(k - 1, 0, n_on - 1), axis=1)
+    above = np.take_along_axis(ranked, np.minimum(k, n_on - 1), axis=1)
+    return np.minimum((beats[None, :] - below) ** 2, (beats[None, :] - above) ** 2)
 
 
 def clip_pair(positions: np.ndarray, names: Sequence[str], parents: np.ndarray, dt: float, onsets: np.ndarray,

@@ -36,6 +36,21 @@ def test_shifted_baseline_in_blocks_is_the_same_number() -> None:
     assert RS.shifted_beat_align(beats, onsets, n, 60.0, 3.0, 0.5, block_elems=1) == whole
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_nearest_onset_by_sorting_is_the_brute_force_minimum_to_the_bit(seed: int) -> None:
+    """Ties, repeated onsets, beats beyond the last onset, one onset: the minimum over every onset, exactly."""
+    rng = np.random.default_rng(seed)
+    n_on, n_beats = int(rng.integers(1, 40)), int(rng.integers(1, 30))
+    if seed % 2:  # whole frames: beats that coincide with onsets, repeated onsets
+        onsets = rng.integers(0, 200, size=(9, n_on)).astype(float)
+        beats = rng.integers(-5, 210, size=n_beats).astype(float)
+    else:
+        onsets = rng.uniform(0, 200, size=(9, n_on)) * 0.6
+        beats = rng.uniform(-5, 210, size=n_beats)
+    brute = np.min((beats[None, :, None] - onsets[:, None, :]) ** 2, axis=2)
+    assert np.array_equal(RS.nearest_d2(beats, onsets), brute)
+
+
 def test_shift_breaks_timing_only() -> None:
     # Beats on irregular onsets: perfect when matched, far lower shifted; same number and spacing of onsets.
     rng = np.random.default_rng(1)
