@@ -25,17 +25,20 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# Longest first: `--dist loadfile` hands files to the xdist workers in collection order, so the whole-pipeline
-# runs (collected near the end, alphabetically) used to start only after most of the fast tests. First, the
-# default pipeline's `dvc repro` holds one worker (its three tests keep xdist from queueing more there) while
-# the other runs the real-data smoke, the kill test and the fast tests. Matched by file name, wherever it lives.
+# pytest-xdist (>= 3.5) hands `--dist loadfile` work out by file, most tests first, so the whole-pipeline files
+# (one to four tests each) go out late and each runs its stages' two processes with little beside it; this hook
+# orders them first only among files with as many tests. Handing them out before everything else
+# (`--no-loadscope-reorder`) was measured slower: `.ci/run` 1605 s (beside a niced run taking about a tenth of the
+# CPU) against 1284 s, their two-process stages running beside the other worker's tests. Matched by file name.
 LONGEST_FIRST = ("test_pipeline_e2e.py", "test_realdata_e2e.py", "test_fault_kill.py")
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """Run the longest test files first (stable: every other test keeps its order)."""
+    """Put the longest test files first (stable: every other test keeps its order)."""
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 SHARED = Path(os.environ.get("ZEGGS_SHARED", ROOT.parent / "shared"))
 
 
