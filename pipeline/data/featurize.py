@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import multiprocessing as mp
 import re
 import sys
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.resample import resample
 from pipeline.motion.features import BLOCKS, block_slices, extract, output_dim
 from pipeline.motion.mirror import mirror
-from pipeline.workers import worker_count
+from pipeline.workers import results_in_order, worker_count
 
 log = logging.getLogger(__name__)
 
@@ -277,8 +276,8 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
             bar.update()
     else:
         audio_mod.warm_librosa()  # one process fills numba's cache; the workers only read it
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for result in pool.imap(_worker, jobs):
+        with results_in_order(_worker, jobs, workers, "features.workers") as results:
+            for result in results:
                 clips.extend(result)
                 bar.update()
     bar.close()

@@ -33,7 +33,6 @@ import contextlib
 import dataclasses
 import json
 import logging
-import multiprocessing as mp
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -54,7 +53,7 @@ from pipeline.io import atomic_dir
 from pipeline.motion import rotations as rot
 from pipeline.motion.bvh import local_to_bvh, write_bvh
 from pipeline.motion.skeleton import Skeleton
-from pipeline.workers import worker_count
+from pipeline.workers import results_in_order, worker_count
 
 log = logging.getLogger(__name__)
 
@@ -807,8 +806,7 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
         if workers == 1:
             done = map(_write_take, jobs)
         else:  # every take draws from its own seeded streams, so the files do not depend on who wrote them
-            pool = stack.enter_context(mp.get_context("spawn").Pool(workers))
-            done = pool.imap(_write_take, jobs)
+            done = stack.enter_context(results_in_order(_write_take, jobs, workers, "synth.workers"))
         for name, row, entry in done:
             rows.append(row)
             takes_json[name] = entry

@@ -15,7 +15,6 @@ first frame would hide a decoder that ignores the style). Outputs go to `<paths.
 from __future__ import annotations
 
 import logging
-import multiprocessing as mp
 import sys
 from pathlib import Path
 from typing import Any, Mapping
@@ -28,7 +27,7 @@ from tqdm import tqdm
 from pipeline.errors import UserError
 from pipeline.generation.generator import Generator, set_threads
 from pipeline.io import atomic_dir
-from pipeline.workers import worker_count
+from pipeline.workers import results_in_order, worker_count
 
 log = logging.getLogger(__name__)
 
@@ -102,8 +101,8 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(checkpoint: str, options: dict[str, Any], threads: int) -> None:
-    # Only the arguments are kept: a failing Generator built here would kill the worker, and the pool would
-    # restart it for ever; built in the first job, its error reaches the parent as that job's exception.
+    # Only the arguments are kept: a Generator failing here would break the pool, and every job would report
+    # that instead of the error; built in the first job, its error reaches the parent as that job's exception.
     set_threads(threads)
     _WORKER.update(checkpoint=checkpoint, options=options)
 
@@ -149,8 +148,9 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
                 options = OmegaConf.to_container(g)
                 threads = max(1, torch.get_num_threads() // workers)
                 tasks = [(job, st, int(cfg.seed), str(set_cfg["model"]), str(tmp)) for job in jobs]
-                with mp.get_context("spawn").Pool(workers, _worker_init, (str(checkpoint), options, threads)) as pool:
-                    for part in pool.imap(_worker_job, tasks):  # in job order
+                with results_in_order(_worker_job, tasks, workers, "generate.stage.workers", _worker_init,
+                                      (str(checkpoint), options, threads)) as parts:
+                    for part in parts:  # in job order
                         rows += part
                         bar.update()
         table = pd.DataFrame(rows, columns=MANIFEST_COLUMNS)
