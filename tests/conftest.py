@@ -26,10 +26,9 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 ROOT = Path(__file__).resolve().parent.parent
 
 # pytest-xdist (>= 3.5) hands `--dist loadfile` work out by file, most tests first, so the whole-pipeline files
-# (one to four tests each) go out late and each runs its stages' two processes with little beside it; this hook
-# orders them first only among files with as many tests. Handing them out before everything else
-# (`--no-loadscope-reorder`) was measured slower: `.ci/run` 1605 s (beside a niced run taking about a tenth of the
-# CPU) against 1284 s, their two-process stages running beside the other worker's tests. Matched by file name.
+# (one to four tests each) go out late; this hook orders them first only among files with as many tests.
+# Handing them out before everything else (`--no-loadscope-reorder`) gained nothing: `.ci/run` took 1605 s
+# that way and 1553 s in this order, both beside the same niced run. Matched by file name, wherever it lives.
 LONGEST_FIRST = ("test_pipeline_e2e.py", "test_realdata_e2e.py", "test_fault_kill.py")
 
 
