@@ -27,7 +27,13 @@ def results_in_order(fn: Callable[[Any], Any], jobs: Iterable[Any], workers: int
     A job's exception reaches the caller as itself. A worker that dies (killed from outside, or by the kernel
     when memory runs out) is a one-line UserError naming `key`: `multiprocessing.Pool` would replace the worker
     and wait for ever for the job it held. Jobs not yet started are cancelled when the caller stops early.
+    With one worker the jobs run in the caller's process (after `initializer`), with no process to start.
     """
+    if workers == 1:
+        if initializer is not None:
+            initializer(*initargs)
+        yield map(fn, jobs)
+        return
     pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=initializer,
                                initargs=tuple(initargs))
     try:

@@ -270,16 +270,12 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     jobs = [(r, cfg) for r in rows]
     clips: list[Clip] = []
     bar = tqdm(total=len(rows), desc="features", unit="take", file=sys.stderr)
-    if workers == 1:
-        for job in jobs:
-            clips.extend(_worker(job))
-            bar.update()
-    else:
+    if workers > 1:
         audio_mod.warm_librosa()  # one process fills numba's cache; the workers only read it
-        with results_in_order(_worker, jobs, workers, "features.workers") as results:
-            for result in results:
-                clips.extend(result)
-                bar.update()
+    with results_in_order(_worker, jobs, workers, "features.workers") as results:
+        for result in results:
+            clips.extend(result)
+            bar.update()
     bar.close()
 
     first = bvh_mod.read_bvh(rows[0]["bvh"])

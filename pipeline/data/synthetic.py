@@ -803,10 +803,8 @@ def generate_corpus(out_dir: Path, synth: Mapping[str, Any], styles: Sequence[st
     workers = worker_count(synth.get("workers", 1), "synth.workers", len(jobs))
     with contextlib.ExitStack() as stack:
         bar = stack.enter_context(tqdm(total=len(jobs), desc="synthesize", unit="take", disable=None))
-        if workers == 1:
-            done = map(_write_take, jobs)
-        else:  # every take draws from its own seeded streams, so the files do not depend on who wrote them
-            done = stack.enter_context(results_in_order(_write_take, jobs, workers, "synth.workers"))
+        # every take draws from its own seeded streams, so the files do not depend on who wrote them
+        done = stack.enter_context(results_in_order(_write_take, jobs, workers, "synth.workers"))
         for name, row, entry in done:
             rows.append(row)
             takes_json[name] = entry

@@ -56,6 +56,16 @@ def test_results_come_in_job_order_and_a_job_error_is_itself() -> None:
             list(results)
 
 
+def test_one_worker_runs_the_jobs_here_after_the_initializer() -> None:
+    seen: list[int] = []
+    with results_in_order(_square_or_fail, [2, 4], 1, "x.workers", seen.append, (os.getpid(),)) as results:
+        assert list(results) == [4, 16]
+    assert seen == [os.getpid()]
+    with pytest.raises(UserError, match="^job 3 refused$"):
+        with results_in_order(_square_or_fail, [1, 3], 1, "x.workers") as results:
+            list(results)
+
+
 def _hung(signum, frame) -> None:
     raise TimeoutError("still waiting for the killed worker's job (multiprocessing.Pool waited for ever here)")
 
