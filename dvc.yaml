@@ -125,6 +125,7 @@ stages:
       - pipeline/motion/quat_parts.py
       - pipeline/motion/skeleton.py
       - pipeline/motion/torch_rotations.py
+      - pipeline/scratch.py
       - pipeline/stages/__init__.py
       - pipeline/stages/features.py
       - ${paths.processed}/manifest.csv
@@ -134,6 +135,8 @@ stages:
       - features
       - data.fps
       - paths.processed
+      - paths.scratch
+      - paths.scratch_min_free_mb
     outs:
       - ${paths.processed}/features
 

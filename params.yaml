@@ -955,3 +955,5 @@ paths:
   outputs: outputs
   reports: reports
   ratings: data/ratings
+  scratch: /dev/shm
+  scratch_min_free_mb: 2048

@@ -23,3 +23,8 @@ paths:
   outputs: outputs
   reports: reports
   ratings: data/ratings          # the simulated study's ratings (`simulate_ratings`)
+  # Short-lived files of a stage (the features workers' rows on their way into the output): a memory-backed
+  # folder spares the disk their writes (4.4 GB on the full corpus). Used while it has scratch_min_free_mb
+  # free, else (and with null) the output's own temporary folder. No stage's output depends on it.
+  scratch: /dev/shm
+  scratch_min_free_mb: 2048

@@ -7,8 +7,11 @@ clips.csv (one row per clip with its frame range), skeleton.json and stats.npz.
 """
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import logging
+import os
 import re
 import sys
 from dataclasses import dataclass
@@ -21,7 +24,8 @@ from tqdm import tqdm
 
 from pipeline import audio as audio_mod
 from pipeline.errors import UserError
-from pipeline.io import atomic_dir
+from pipeline.io import WRITE_ERRNOS, atomic_dir
+from pipeline.scratch import scratch_dir
 from pipeline.motion import bvh as bvh_mod
 from pipeline.motion.resample import resample
 from pipeline.motion.features import BLOCKS, block_slices, extract, output_dim
@@ -38,8 +42,8 @@ class Clip:
     """Features of one (take, mirror, speed) variant."""
 
     meta: dict[str, Any]
-    anim: np.ndarray
-    audio: np.ndarray
+    anim: np.ndarray | Rows  # Rows: spilled to a file by a worker (`_worker`)
+    audio: np.ndarray | Rows
     root_pos: np.ndarray
     root_rot: np.ndarray
     stats: tuple["Moments", "Moments"] | None = None  # moments of a training clip's pose and speech frames
@@ -113,19 +117,51 @@ def take_clips(row: Mapping[str, Any], cfg: Mapping[str, Any]) -> list[Clip]:
     return out
 
 
-def _worker(args: tuple[dict[str, Any], dict[str, Any]]) -> list[Clip]:
+@dataclass(frozen=True)
+class Rows:
+    """Rows that a worker wrote to a raw file (C order, no header), handed to the main process by name."""
+
+    path: Path
+    dtype: str
+    shape: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+
+def _spill(x: np.ndarray, path: Path) -> Rows:
+    """Write `x` to the raw file `path`; its Rows."""
+    try:
+        with open(path, "wb") as f:  # not ndarray.tofile: its short write is an OSError without the errno
+            f.write(np.ascontiguousarray(x).reshape(-1).view(np.uint8))
+    except OSError as err:
+        if err.errno not in WRITE_ERRNOS:
+            raise
+        path.unlink(missing_ok=True)
+        raise UserError(f"cannot write a worker's rows here ({err.strerror}); paths.scratch: null keeps them in "
+                        "the output's temporary folder", path.parent) from None
+    return Rows(path, x.dtype.str, x.shape)
+
+
+def _worker(args: tuple[dict[str, Any], dict[str, Any], Path | None]) -> list[Clip]:
     """A take's clips, with the moments of each training clip (less `stats_trim` frames at each end).
 
     The moments are taken here, in parallel, and only combined at the end: the statistics need no second
-    pass over the whole corpus in the main process.
+    pass over the whole corpus in the main process. With a `spill` folder the pose and speech rows go to
+    files there (`paths.scratch`) and the clips carry their names: a worker's rows reach the output file by a
+    copy inside the kernel instead of being pickled, piped and unpickled (18 s of the main process's CPU on
+    the full corpus).
     """
-    row, cfg = args
+    row, cfg, spill = args
     trim = int(cfg["features"]["stats_trim"])
     clips = take_clips(row, cfg)
-    for c in clips:
+    for k, c in enumerate(clips):
         if c.meta["split"] == "train":
             keep = slice(trim, max(trim, len(c.anim) - trim))
             c.stats = (moments(c.anim[keep]), moments(c.audio[keep]))
+        if spill is not None:
+            c.anim = _spill(c.anim, spill / f"{row['take']}.{k}.anim")
+            c.audio = _spill(c.audio, spill / f"{row['take']}.{k}.audio")
     return clips
 
 
@@ -243,19 +279,97 @@ def stats_from_moments(
     }
 
 
-def save_rows(path: Path, parts: list[np.ndarray]) -> None:
-    """Write the row-wise concatenation of `parts` as one .npy file (the bytes np.save writes), filled in place.
+def _sendfile(src: int, dst: int, count: int) -> int:
+    return os.sendfile(dst, src, None, count)
 
-    The concatenated copy of the 4.4-GB full-corpus pose table is never made: one copy instead of two.
+
+def _read_write(src: int, dst: int, count: int) -> int:
+    block = os.read(src, min(count, 1 << 24))
+    done = os.write(dst, block) if block else 0
+    if done < len(block):
+        raise OSError(errno.ENOSPC, f"short write: {done} of {len(block)} bytes")
+    return done
+
+
+# copy_file_range within one file system (a reflink on some), sendfile across them (tmpfs to disk), else
+# through a buffer here
+_COPIES = tuple(w for w in (getattr(os, "copy_file_range", None), _sendfile if hasattr(os, "sendfile") else None,
+                            _read_write) if w is not None)
+
+
+def _copy_range(src: int, dst: int, count: int) -> int:
+    """Copy up to `count` bytes from `src`'s position to `dst`'s, in the kernel where it can; the number copied."""
+    for way in _COPIES:
+        try:
+            done = way(src, dst, count)
+        except OSError as err:
+            if way is _read_write or err.errno in WRITE_ERRNOS:
+                raise
+            continue  # this pair of files does not support that way (EXDEV, ENOSYS, ...)
+        if done <= 0:
+            raise OSError("the rows file ended early")
+        return done
+    raise AssertionError("unreachable: the buffered copy is always tried")
+
+
+class NpyRows:
+    """An .npy file written a block of rows at a time: the bytes np.save writes for their concatenation.
+
+    The header is written first with zero rows and rewritten at `close` with the count: numpy pads every
+    header so that its length does not depend on the first dimension, so the data never moves. The stage
+    writes each take's rows as its worker returns them, while the workers go on, instead of holding the
+    whole corpus (4.4 GB of pose rows for the full one) and writing it after the last take.
     """
-    out = np.lib.format.open_memmap(path, mode="w+", dtype=parts[0].dtype,
-                                    shape=(sum(len(p) for p in parts), *parts[0].shape[1:]))
-    at = 0
-    for p in parts:
-        out[at:at + len(p)] = p
-        at += len(p)
-    out.flush()
-    del out
+
+    def __init__(self, path: Path, dtype: np.dtype, row_shape: tuple[int, ...]) -> None:
+        self.dtype, self.row_shape, self.rows = np.dtype(dtype), tuple(row_shape), 0
+        self._fp = open(path, "wb")
+        self._data_at = self._header()
+
+    def _header(self) -> int:
+        self._fp.seek(0)
+        np.lib.format.write_array_header_1_0(self._fp, {
+            "descr": np.lib.format.dtype_to_descr(self.dtype), "fortran_order": False,
+            "shape": (self.rows, *self.row_shape)})
+        return self._fp.tell()
+
+    def append(self, block: np.ndarray) -> None:
+        """Write `block`'s rows (cast to the file's dtype) after those written so far."""
+        if block.shape[1:] != self.row_shape:
+            raise ValueError(f"rows of shape {block.shape[1:]} in a file of rows {self.row_shape}")
+        np.ascontiguousarray(block, dtype=self.dtype).tofile(self._fp)
+        self.rows += len(block)
+
+    def append_file(self, rows: Rows) -> None:
+        """Move the rows of a worker's raw file after those written so far (copied in the kernel; the file is
+        removed)."""
+        if np.dtype(rows.dtype) != self.dtype or tuple(rows.shape[1:]) != self.row_shape:
+            raise ValueError(f"rows of {rows.dtype} {rows.shape[1:]} in a file of {self.dtype.str} {self.row_shape}")
+        self._fp.flush()
+        with open(rows.path, "rb") as src:
+            left = os.fstat(src.fileno()).st_size
+            if left != int(np.prod(rows.shape)) * self.dtype.itemsize:
+                raise ValueError(f"{rows.path}: {left} bytes for rows {rows.shape}")
+            while left > 0:
+                left -= _copy_range(src.fileno(), self._fp.fileno(), left)
+        self._fp.seek(0, 2)
+        rows.path.unlink()
+        self.rows += rows.shape[0]
+
+    def close(self) -> None:
+        """Write the final row count into the header and close the file."""
+        end = self._fp.seek(0, 2)
+        if self._header() != self._data_at:  # cannot happen with numpy's padding; never leave a corrupt file
+            raise RuntimeError("the .npy header changed length")
+        self._fp.seek(end)
+        self._fp.close()
+
+    def __enter__(self) -> "NpyRows":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self._fp.closed:
+            self._fp.close()
 
 
 def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.DataFrame:
@@ -266,32 +380,56 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     _check_audio_std(audio_std)  # before minutes of extraction, not after
     manifest = pd.read_csv(manifest_path)
     rows = manifest.to_dict("records")
+    if not rows:
+        raise UserError("the manifest lists no takes", manifest_path)
     workers = worker_count(cfg["features"]["workers"], "features.workers", len(rows))
-    jobs = [(r, cfg) for r in rows]
-    clips: list[Clip] = []
+    metas: list[dict[str, Any]] = []
+    lengths: list[int] = []
+    root_pos: list[np.ndarray] = []
+    root_rot: list[np.ndarray] = []
+    parts: list[tuple[Moments, Moments]] = []
     bar = tqdm(total=len(rows), desc="features", unit="take", file=sys.stderr)
     if workers > 1:
         audio_mod.warm_librosa()  # one process fills numba's cache; the workers only read it
-    with results_in_order(_worker, jobs, workers, "features.workers") as results:
-        for result in results:
-            clips.extend(result)
-            bar.update()
-    bar.close()
+    with atomic_dir(out_dir) as tmp, contextlib.ExitStack() as files:
+        spill = None
+        if workers > 1:
+            spill = files.enter_context(scratch_dir(cfg["paths"]["scratch"], "zeggs-features-rows", tmp,
+                                                    float(cfg["paths"]["scratch_min_free_mb"])))
+        jobs = [(r, cfg, spill) for r in rows]
+        anim_rows = audio_rows = None
+        with results_in_order(_worker, jobs, workers, "features.workers") as results:
+            for result in results:
+                for c in result:
+                    if anim_rows is None:
+                        anim_rows = files.enter_context(NpyRows(tmp / "anim.npy", c.anim.dtype, c.anim.shape[1:]))
+                        audio_rows = files.enter_context(
+                            NpyRows(tmp / "audio.npy", c.audio.dtype, c.audio.shape[1:]))
+                    for out, part in ((anim_rows, c.anim), (audio_rows, c.audio)):
+                        if isinstance(part, Rows):
+                            out.append_file(part)
+                        else:
+                            out.append(part)
+                    metas.append(c.meta)
+                    lengths.append(len(c.anim))
+                    root_pos.append(c.root_pos)
+                    root_rot.append(c.root_rot)
+                    if c.stats is not None:
+                        parts.append(c.stats)
+                bar.update()
+        bar.close()
+        anim_rows.close()
+        audio_rows.close()
 
-    first = bvh_mod.read_bvh(rows[0]["bvh"])
-    num_joints = len(first.names)
-    starts = np.cumsum([0] + [len(c.anim) for c in clips])
-    table = pd.DataFrame([c.meta for c in clips])
-    table["start"], table["stop"] = starts[:-1], starts[1:]
-    table = table[CLIP_COLUMNS]
-    parts = [c.stats for c in clips if c.stats is not None]
-    stats = stats_from_moments([a for a, _ in parts], [b for _, b in parts], num_joints, audio_std=audio_std)
-
-    with atomic_dir(out_dir) as tmp:
-        save_rows(tmp / "anim.npy", [c.anim for c in clips])
-        save_rows(tmp / "audio.npy", [c.audio for c in clips])
-        np.save(tmp / "root_pos.npy", np.concatenate([c.root_pos for c in clips]))
-        np.save(tmp / "root_rot.npy", np.concatenate([c.root_rot for c in clips]))
+        first = bvh_mod.read_bvh(rows[0]["bvh"])
+        num_joints = len(first.names)
+        starts = np.cumsum([0] + lengths)
+        table = pd.DataFrame(metas)
+        table["start"], table["stop"] = starts[:-1], starts[1:]
+        table = table[CLIP_COLUMNS]
+        stats = stats_from_moments([a for a, _ in parts], [b for _, b in parts], num_joints, audio_std=audio_std)
+        np.save(tmp / "root_pos.npy", np.concatenate(root_pos))
+        np.save(tmp / "root_rot.npy", np.concatenate(root_rot))
         table.to_csv(tmp / "clips.csv", index=False)
         (tmp / "skeleton.json").write_text(json.dumps({
             "names": list(first.names), "parents": [int(p) for p in first.parents],

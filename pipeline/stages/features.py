@@ -12,7 +12,7 @@ from pipeline.cli import entry_point
 from pipeline.config import plain, stage_config
 from pipeline.data import featurize
 
-PARAMS = ["audio", "features", "data.fps", "paths.processed"]
+PARAMS = ["audio", "features", "data.fps", "paths.processed", "paths.scratch", "paths.scratch_min_free_mb"]
 
 
 @entry_point

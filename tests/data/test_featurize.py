@@ -75,6 +75,21 @@ def test_layout_and_mirrored_clips(corpus) -> None:
     np.testing.assert_array_equal(speech[0:180], speech[180:360])
 
 
+def test_two_workers_write_the_bytes_of_one(corpus, tmp_path) -> None:
+    """With workers the rows reach the output through files the workers write (the spill folder): the same
+    bytes as the rows of one process, and nothing of the spill left beside or inside the output."""
+    cfg, manifest, out = corpus
+    featurize.build(cfg, manifest, out)
+    cfg["features"]["workers"] = 2
+    two = tmp_path / "two" / "features"
+    featurize.build(cfg, manifest, two)
+    names = sorted(p.name for p in out.iterdir())
+    assert sorted(p.name for p in two.iterdir()) == names
+    for name in names:
+        assert (two / name).read_bytes() == (out / name).read_bytes(), name
+    assert [p.name for p in two.parent.iterdir()] == ["features"]
+
+
 def test_clips_decode_to_their_takes(corpus) -> None:
     cfg, manifest, out = corpus
     table = featurize.build(cfg, manifest, out)
@@ -210,9 +225,50 @@ def test_release_mirror_take_and_own_offsets_are_used(tmp_path) -> None:
     assert np.abs(diff).max() > 0.3  # the LeftHand's own offset moved its local position
 
 
-def test_save_rows_writes_the_bytes_of_np_save(tmp_path) -> None:
+def test_npy_rows_writes_the_bytes_of_np_save(tmp_path) -> None:
     rng = np.random.default_rng(0)
-    parts = [rng.normal(size=(n, 5)).astype(np.float32) for n in (3, 0, 7, 1)]
-    featurize.save_rows(tmp_path / "a.npy", parts)
-    np.save(tmp_path / "b.npy", np.concatenate(parts))
-    assert (tmp_path / "a.npy").read_bytes() == (tmp_path / "b.npy").read_bytes()
+    for counts, dtype in (((3, 0, 7, 1), np.float32), ((0,), np.float64), ((123456, 2), np.float32)):
+        parts = [rng.normal(size=(n, 5, 2)).astype(dtype) for n in counts]
+        with featurize.NpyRows(tmp_path / "a.npy", dtype, (5, 2)) as out:
+            for k, part in enumerate(parts):  # in turn from memory and from a worker's raw file
+                if k % 2:
+                    rows = featurize._spill(part, tmp_path / f"part{k}.raw")
+                    out.append_file(rows)
+                    assert not rows.path.exists()
+                else:
+                    out.append(part)
+            out.close()
+        np.save(tmp_path / "b.npy", np.concatenate(parts))
+        assert (tmp_path / "a.npy").read_bytes() == (tmp_path / "b.npy").read_bytes()
+        assert np.load(tmp_path / "a.npy").shape == (sum(counts), 5, 2)
+    with pytest.raises(ValueError, match="rows of shape"):
+        with featurize.NpyRows(tmp_path / "c.npy", np.float32, (5, 2)) as out:
+            out.append(np.zeros((2, 5, 3), np.float32))
+    with pytest.raises(ValueError, match="bytes for rows"):
+        with featurize.NpyRows(tmp_path / "c.npy", np.float32, (5, 2)) as out:
+            rows = featurize._spill(np.zeros((4, 5, 2), np.float32), tmp_path / "short.raw")
+            (tmp_path / "short.raw").write_bytes(b"\0" * 8)
+            out.append_file(rows)
+
+
+def test_a_scratch_folder_that_cannot_take_the_rows_is_one_user_error(tmp_path) -> None:
+    """A file-size limit (EFBIG, as a full tmpfs gives ENOSPC) while a worker spills: a UserError naming the
+    folder and the way out, and no partial file."""
+    code = f"""
+import resource, signal
+from pathlib import Path
+import numpy as np
+from pipeline.data import featurize
+from pipeline.errors import UserError
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+try:
+    featurize._spill(np.zeros((100, 1134), np.float32), Path({str(tmp_path)!r}) / "take.0.anim")
+except UserError as err:
+    print(err)
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.startswith(f"{tmp_path}: cannot write a worker's rows here (File too large)")
+    assert "paths.scratch: null" in run.stdout
+    assert list(tmp_path.iterdir()) == []
