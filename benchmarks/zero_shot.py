@@ -3,7 +3,8 @@ sets from it and print the figures that decide the default recipe as key=value l
 
     python benchmarks/zero_shot.py OUT [--variant no_oration] [--no-train] [override ...]
 
-`--sets unseen` scores the unseen style's take alone (a few minutes instead of half an hour on a loaded machine).
+`--real-speech` adds the human-speech figures of the evaluate stage (`real_speech.margin`, `wins`), from the same
+model. `--sets unseen` scores the unseen style's take alone (a few minutes instead of half an hour on a loaded machine).
 Overrides are the dotted keys of params.yaml (`train.iters=600`, `model.style.linear_skip=true`,
 `generate.foot_lock.enabled=false`); the run writes only under OUT (models/, outputs/). Both sets come from the
 one model (the default pipeline scores `heldout` with the `all` model), so one training run measures the
@@ -23,7 +24,7 @@ from omegaconf import OmegaConf
 
 from pipeline.config import full_config
 from pipeline.evaluation.context import Context
-from pipeline.evaluation.suite import evaluate_set
+from pipeline.evaluation.suite import evaluate_set, real_speech
 from pipeline.generation.sets import run as generate_set
 from pipeline.model.training import train
 
@@ -40,6 +41,8 @@ def main() -> None:
     ap.add_argument("--variant", default="no_oration")
     ap.add_argument("--no-train", action="store_true", help="reuse OUT/models/VARIANT/checkpoint.pt")
     ap.add_argument("--sets", default="unseen,heldout", help="output sets to generate and score (unseen first)")
+    ap.add_argument("--real-speech", action="store_true",
+                    help="also generate for the shipped human recordings and print real_speech.* (issue 12)")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_intermixed_args()
     logging.basicConfig(level=logging.WARNING)
@@ -69,6 +72,10 @@ def main() -> None:
         res.update({f"{name}.{k}": m[k] for k in m if k.startswith("style_corr_") and not isinstance(m[k], dict)})
         for k in ("accel", "diversity", "fd_kinetic"):
             res[f"{name}.{k}_ratio"] = m[k] / m[f"{k}_gt"]
+    if args.real_speech:
+        rs, voice, _ = real_speech(ctx)
+        res.update({f"real_speech.{k}": float(v) for k, v in rs.items()})
+        res["voice.fd_to_human"] = float(voice["fd_to_human"])
     (out / "metrics.json").write_text(json.dumps({k: (bool(v) if isinstance(v, bool) else float(v))
                                                   for k, v in res.items()}, indent=1) + "\n")
     for k, v in res.items():
