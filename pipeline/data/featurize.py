@@ -225,6 +225,17 @@ def _pooled_std(mean: np.ndarray, msd: np.ndarray) -> float:
     return float(np.sqrt(np.mean(msd) + np.var(mean)))
 
 
+def _min_free_mb(value: Any) -> float:
+    """paths.scratch_min_free_mb as a float; UserError unless it is a number of MB, at least 0."""
+    try:
+        mb = float(value)
+    except (TypeError, ValueError):
+        mb = float("nan")
+    if not mb >= 0 or isinstance(value, bool):
+        raise UserError(f"paths.scratch_min_free_mb must be a number of MB, at least 0, not {value!r}")
+    return mb
+
+
 def _check_audio_std(mode: str) -> None:
     """UserError unless `mode` is an audio normalisation compute_stats knows."""
     if mode not in AUDIO_STD_MODES:
@@ -378,6 +389,7 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
         raise UserError("manifest not found (run the ingest stage first)", manifest_path)
     audio_std = str(cfg["features"]["audio_std"])
     _check_audio_std(audio_std)  # before minutes of extraction, not after
+    min_free_mb = _min_free_mb(cfg["paths"]["scratch_min_free_mb"])
     manifest = pd.read_csv(manifest_path)
     rows = manifest.to_dict("records")
     if not rows:
@@ -394,8 +406,8 @@ def build(cfg: Mapping[str, Any], manifest_path: Path, out_dir: Path) -> pd.Data
     with atomic_dir(out_dir) as tmp, contextlib.ExitStack() as files:
         spill = None
         if workers > 1:
-            spill = files.enter_context(scratch_dir(cfg["paths"]["scratch"], "zeggs-features-rows", tmp,
-                                                    float(cfg["paths"]["scratch_min_free_mb"])))
+            spill = files.enter_context(scratch_dir(cfg["paths"]["scratch"], "zeggs-features-rows", tmp, min_free_mb))
+            log.info("the workers hand their rows over in %s", spill.parent)
         jobs = [(r, cfg, spill) for r in rows]
         anim_rows = audio_rows = None
         with results_in_order(_worker, jobs, workers, "features.workers") as results:

@@ -272,3 +272,12 @@ except UserError as err:
     assert run.stdout.startswith(f"{tmp_path}: cannot write a worker's rows here (File too large)")
     assert "paths.scratch: null" in run.stdout
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", ["abc", -1, None, True])
+def test_a_bad_scratch_size_is_one_user_error_before_any_work(corpus, value) -> None:
+    cfg, manifest, out = corpus
+    cfg["paths"]["scratch_min_free_mb"] = value
+    with pytest.raises(UserError, match="paths.scratch_min_free_mb must be a number of MB, at least 0, not"):
+        featurize.build(cfg, manifest, out)
+    assert not out.exists() and [p.name for p in out.parent.iterdir() if ".tmp-" in p.name] == []
