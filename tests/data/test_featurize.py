@@ -225,7 +225,15 @@ def test_release_mirror_take_and_own_offsets_are_used(tmp_path) -> None:
     assert np.abs(diff).max() > 0.3  # the LeftHand's own offset moved its local position
 
 
-def test_npy_rows_writes_the_bytes_of_np_save(tmp_path) -> None:
+@pytest.fixture(params=["kernel", "buffer"])
+def copy_ways(request, monkeypatch):
+    """The kernel copies this machine has, or only the buffered copy (the last resort on other systems)."""
+    if request.param == "buffer":
+        monkeypatch.setattr(featurize, "_COPIES", (featurize._read_write,))
+    return request.param
+
+
+def test_npy_rows_writes_the_bytes_of_np_save(tmp_path, copy_ways) -> None:
     rng = np.random.default_rng(0)
     for counts, dtype in (((3, 0, 7, 1), np.float32), ((0,), np.float64), ((123456, 2), np.float32)):
         parts = [rng.normal(size=(n, 5, 2)).astype(dtype) for n in counts]
