@@ -155,6 +155,7 @@ stages:
       - pipeline/cli.py
       - pipeline/config.py
       - pipeline/data/__init__.py
+      - pipeline/data/speech_aug.py
       - pipeline/data/splits.py
       - pipeline/data/windows.py
       - pipeline/errors.py

@@ -611,6 +611,11 @@ train:
   style_max: 192
   speed_aug: 0.1
   other_start_prob: 0.5
+  speech_aug:
+    gain_db: 3.0
+    tilt_db: 12.0
+    eq_db: 4.0
+    eq_terms: 3
   temperature: 1.0
   optimizer:
     lr: 0.001

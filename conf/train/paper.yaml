@@ -12,6 +12,7 @@ style_min: 256
 style_max: 512
 speed_aug: 0.1
 other_start_prob: 0.0             # not in the paper; 0.5 is the prototype's fix for the posture shortcut
+speech_aug: null                  # not in the paper: the speech features' channel augmentation (conf/train/ci.yaml)
 temperature: 1.0
 optimizer:
   lr: 1.0e-4

@@ -14,11 +14,12 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from pipeline.data.speech_aug import augment_channel, check_settings
 from pipeline.errors import UserError
 from pipeline.motion import rotations as rot
 from pipeline.motion.features import block_slices, output_dim
@@ -95,12 +96,14 @@ class WindowSampler:
     """Draws batches of windows from a set of clips."""
 
     def __init__(self, store: FeatureStore, clips: pd.DataFrame, window: int, style_min: int, style_max: int,
-                 speed_aug: float = 0.0, other_start_prob: float = 0.0) -> None:
+                 speed_aug: float = 0.0, other_start_prob: float = 0.0,
+                 speech_aug: Mapping[str, float] | None = None, db_range: float = 158.06) -> None:
         if style_min > style_max or style_min < window:
             raise UserError(f"need window <= style_min <= style_max, got {window}, {style_min}, {style_max}")
         self.store, self.window = store, window
         self.style_min, self.style_max = style_min, style_max
         self.speed_aug, self.other_start_prob = speed_aug, other_start_prob
+        self.speech_aug, self.db_range = check_settings(speech_aug), db_range
         # Longest source span a window may need (fastest playback).
         need = math.ceil((window - 1) * (1 + speed_aug)) + 2
         lengths = (clips["stop"] - clips["start"]).to_numpy()
@@ -178,6 +181,9 @@ class WindowSampler:
             if len(others):
                 k = int(rng.choice(others))
                 first[b] = self.store.anim[int(rng.integers(self.starts[k], self.stops[k])), : self.out_dim]
-        return Batch(audio=self._gather(self.store.audio, pos), pose=anim[..., : self.out_dim], root_pos=root_pos,
+        audio = self._gather(self.store.audio, pos)
+        if self.speech_aug:  # drawn last: the other draws are those of a run without it
+            audio = augment_channel(audio, rng, self.speech_aug, self.db_range)
+        return Batch(audio=audio, pose=anim[..., : self.out_dim], root_pos=root_pos,
                      root_rot=root_rot, gaze_target=gaze_target.astype(np.float32), style=style,
                      style_lengths=m.astype(np.int64), first_pose=first, speed=speed)

@@ -296,7 +296,8 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
     if train_clips.empty:
         raise UserError(f"no training clips left for variant {variant!r}", Path(tcfg["features_dir"]) / "clips.csv")
     sampler = WindowSampler(store, train_clips, int(tcfg["window"]), int(tcfg["style_min"]), int(tcfg["style_max"]),
-                            float(tcfg["speed_aug"]), float(tcfg["other_start_prob"]))
+                            float(tcfg["speed_aug"]), float(tcfg["other_start_prob"]),
+                            tcfg.get("speech_aug"), float(cfg["audio"]["db_range"]))
     parents = list(store.skeleton["parents"])
     dt = 1.0 / float(store.skeleton.get("fps", 60.0))
 
