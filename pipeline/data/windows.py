@@ -97,13 +97,15 @@ class WindowSampler:
 
     def __init__(self, store: FeatureStore, clips: pd.DataFrame, window: int, style_min: int, style_max: int,
                  speed_aug: float = 0.0, other_start_prob: float = 0.0,
-                 speech_aug: Mapping[str, float] | None = None, db_range: float = 158.06) -> None:
+                 speech_aug: Mapping[str, float] | None = None, db_range: float | None = None) -> None:
         if style_min > style_max or style_min < window:
             raise UserError(f"need window <= style_min <= style_max, got {window}, {style_min}, {style_max}")
         self.store, self.window = store, window
         self.style_min, self.style_max = style_min, style_max
         self.speed_aug, self.other_start_prob = speed_aug, other_start_prob
         self.speech_aug, self.db_range = check_settings(speech_aug), db_range
+        if self.speech_aug and db_range is None:
+            raise ValueError("speech_aug needs the speech features' db_range (audio.db_range)")
         # Longest source span a window may need (fastest playback).
         need = math.ceil((window - 1) * (1 + speed_aug)) + 2
         lengths = (clips["stop"] - clips["start"]).to_numpy()

@@ -88,3 +88,10 @@ def test_bad_settings_are_refused(bad):
 
     with pytest.raises(UserError, match="train.speech_aug"):
         WindowSampler(_indexed_store(), select_clips(_indexed_store().clips, "train"), 16, 32, 48, 0.0, 0.0, bad)
+
+
+def test_the_augmentation_needs_the_features_db_range():
+    store = _indexed_store()
+    with pytest.raises(ValueError, match="db_range"):
+        WindowSampler(store, select_clips(store.clips, "train"), 16, 32, 48, 0.0, 0.0, CFG)
+    WindowSampler(store, select_clips(store.clips, "train"), 16, 32, 48, 0.0, 0.0)  # off: not needed
