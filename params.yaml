@@ -618,10 +618,10 @@ train:
     eq_terms: 3
   temperature: 1.0
   optimizer:
-    lr: 0.001
+    lr: 0.002
     eps: 1.0e-05
-  lr_decay: 0.995
-  lr_decay_every: 100
+  lr_decay: 0.997
+  lr_decay_every: 1
   loss:
     weights:
       root_pos: 0.1

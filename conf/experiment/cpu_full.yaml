@@ -17,4 +17,8 @@ train:
   style_max: 384
   kl:
     center: 900
+  # the schedule this experiment was sized and run with (train=ci decays every iteration from 2e-3 since)
+  optimizer:
+    lr: 1.0e-3
+  lr_decay: 0.995
   lr_decay_every: 250

@@ -20,10 +20,13 @@ other_start_prob: 0.5             # first pose from another take (docs/findings.
 speech_aug: {gain_db: 3.0, tilt_db: 12.0, eq_db: 4.0, eq_terms: 3}
 temperature: 1.0                  # scale on sigma when drawing the training embedding
 optimizer:
-  lr: 1.0e-3
+  lr: 2.0e-3
   eps: 1.0e-5
-lr_decay: 0.995                   # lr x lr_decay every lr_decay_every iterations
-lr_decay_every: 100
+# lr x lr_decay every lr_decay_every iterations. Here every iteration: 2e-3 at the start, 3.3e-4 at the last of
+# 600 (README, issue 12: three seeds of the no_oration model, human-speech margin +0.117 / +0.086 / +0.140 against
+# +0.082 / +0.081 / +0.077 at a constant 1e-3).
+lr_decay: 0.997
+lr_decay_every: 1
 loss:
   # docs/authors.md, "Training" (the authors' weights); total = (sum of weighted terms + KL + std term) / divisor
   weights: {root_pos: 0.1, root_rot: 10.0, root_vel: 0.1, root_vrt: 5.0, lpos: 15.0, lrot: 15.0, lvel: 10.0,
