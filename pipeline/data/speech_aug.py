@@ -44,15 +44,47 @@ def shift_channel(audio: np.ndarray, curves_db: np.ndarray, db_range: float) -> 
     return np.concatenate([mel, audio[..., bands:] * ratio], axis=-1).astype(np.float32)
 
 
+def band_masks(n: int, bands: int, rng: np.random.Generator, masks: int, max_bands: int) -> np.ndarray:
+    """(n, bands) bool: per window, `masks` spans of 0 .. max_bands adjacent bands each, placed uniformly
+    (SpecAugment's frequency masks: Park et al. 2019)."""
+    out = np.zeros((n, bands), bool)
+    if masks <= 0 or max_bands <= 0:
+        return out
+    width = rng.integers(0, max_bands + 1, (n, masks))
+    start = rng.integers(0, bands - width + 1)
+    idx = np.arange(bands)
+    for k in range(masks):
+        out |= (idx >= start[:, k:k + 1]) & (idx < (start + width)[:, k:k + 1])
+    return out
+
+
+def mask_bands(audio: np.ndarray, masked: np.ndarray) -> np.ndarray:
+    """Speech features (B, T, bands + 1) with window b's masked bands held at their mean over the window's frames,
+    so that they carry its level but no timing; the energy scaled with the bands' amplitude norm."""
+    bands = audio.shape[-1] - 1
+    old = audio[..., :bands]
+    mel = np.where(masked[:, None, :], old.mean(axis=1, keepdims=True), old)
+    ratio = np.linalg.norm(np.exp(mel), axis=-1, keepdims=True) / np.linalg.norm(np.exp(old), axis=-1, keepdims=True)
+    return np.concatenate([mel, audio[..., bands:] * ratio], axis=-1).astype(np.float32)
+
+
 def augment_channel(audio: np.ndarray, rng: np.random.Generator, cfg: Mapping[str, float],
                     db_range: float) -> np.ndarray:
-    """Speech features (B, T, bands + 1), each window shifted by its own `channel_curves` (`shift_channel`)."""
-    curves = channel_curves(audio.shape[0], audio.shape[-1] - 1, rng, float(cfg["gain_db"]), float(cfg["tilt_db"]),
-                            float(cfg["eq_db"]), int(cfg["eq_terms"]))
-    return shift_channel(audio, curves, db_range)
+    """Speech features (B, T, bands + 1), each window shifted by its own `channel_curves` (`shift_channel`), then,
+    where `masks` > 0, its `band_masks` held at their window means (`mask_bands`)."""
+    n, bands = audio.shape[0], audio.shape[-1] - 1
+    curves = channel_curves(n, bands, rng, float(cfg["gain_db"]), float(cfg["tilt_db"]), float(cfg["eq_db"]),
+                            int(cfg["eq_terms"]))
+    out = shift_channel(audio, curves, db_range)
+    masks, width = int(cfg.get("masks", 0)), int(cfg.get("mask_bands", 0))
+    if masks > 0 and width > 0:  # drawn after the curves: without masks, the draws are those of before
+        out = mask_bands(out, band_masks(n, bands, rng, masks, width))
+    return out
 
 
 KEYS = ("gain_db", "tilt_db", "eq_db", "eq_terms")
+OPTIONAL = ("masks", "mask_bands")  # 0 when absent
+WHOLE = ("eq_terms", "masks", "mask_bands")
 
 
 def check_settings(cfg: Mapping[str, float] | None) -> dict[str, float] | None:
@@ -60,17 +92,18 @@ def check_settings(cfg: Mapping[str, float] | None) -> dict[str, float] | None:
     if not cfg:
         return None
     keys = set(cfg)
-    if keys != set(KEYS):
-        missing, unknown = sorted(set(KEYS) - keys), sorted(keys - set(KEYS))
-        raise UserError(f"train.speech_aug needs {', '.join(KEYS)}"
+    missing, unknown = sorted(set(KEYS) - keys), sorted(keys - set(KEYS) - set(OPTIONAL))
+    if missing or unknown:
+        raise UserError(f"train.speech_aug needs {', '.join(KEYS)} (optional: {', '.join(OPTIONAL)})"
                         + (f"; missing {', '.join(missing)}" if missing else "")
                         + (f"; unknown {', '.join(unknown)}" if unknown else ""))
     out = {}
-    for key in KEYS:
+    for key in KEYS + tuple(k for k in OPTIONAL if k in keys):
         value = cfg[key]
+        whole = key in WHOLE
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or \
-                (key == "eq_terms" and int(value) != value):
+                (whole and int(value) != value):
             raise UserError(f"train.speech_aug.{key} must be a number >= 0"
-                            + (" (a whole number)" if key == "eq_terms" else "") + f", not {value!r}")
-        out[key] = int(value) if key == "eq_terms" else float(value)
+                            + (" (a whole number)" if whole else "") + f", not {value!r}")
+        out[key] = int(value) if whole else float(value)
     return out

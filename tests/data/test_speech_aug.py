@@ -95,3 +95,63 @@ def test_the_augmentation_needs_the_features_db_range():
     with pytest.raises(ValueError, match="db_range"):
         WindowSampler(store, select_clips(store.clips, "train"), 16, 32, 48, 0.0, 0.0, CFG)
     WindowSampler(store, select_clips(store.clips, "train"), 16, 32, 48, 0.0, 0.0)  # off: not needed
+
+
+MASKED = dict(CFG, masks=2, mask_bands=12)
+
+
+def test_band_masks_are_at_most_m_spans_of_at_most_f_bands_and_seeded():
+    from pipeline.data.speech_aug import band_masks
+
+    m = band_masks(2000, 80, np.random.default_rng(4), 2, 12)
+    assert m.shape == (2000, 80) and m.dtype == bool
+    assert m.sum(axis=1).max() <= 24
+    assert m.sum(axis=1).max() >= 20  # wide spans are drawn, not only narrow ones
+    assert (m.sum(axis=1) == 0).any()  # a width of 0 is drawn too (SpecAugment's f in [0, F])
+    runs = np.diff(np.pad(m.astype(np.int8), ((0, 0), (1, 1))), axis=1).clip(min=0).sum(axis=1)
+    assert runs.max() <= 2  # two spans at most (one where they overlap or touch)
+    assert m[:, 0].any() and m[:, -1].any()  # every band can be masked, the edges included
+    np.testing.assert_array_equal(m, band_masks(2000, 80, np.random.default_rng(4), 2, 12))
+    assert not band_masks(5, 80, np.random.default_rng(4), 0, 12).any()
+
+
+def test_masked_bands_hold_their_window_mean_and_energy_follows():
+    from pipeline.data.speech_aug import band_masks, mask_bands
+
+    rng = np.random.default_rng(2)
+    mel = rng.uniform(0.0, 0.1, (6, 50, 80)).astype(np.float32)
+    audio = np.concatenate([mel, np.linalg.norm(np.exp(mel), axis=-1, keepdims=True)], -1)
+    masked = band_masks(6, 80, np.random.default_rng(9), 2, 12)
+    assert masked.any()
+    out = mask_bands(audio, masked)
+    for b in range(6):
+        keep = ~masked[b]
+        np.testing.assert_array_equal(out[b, :, :80][:, keep], mel[b][:, keep])
+        held = np.broadcast_to(mel[b][:, ~keep].mean(0), (50, (~keep).sum()))
+        np.testing.assert_allclose(out[b, :, :80][:, ~keep], held, atol=1e-7)  # constant in time: no timing left
+    np.testing.assert_allclose(out[..., 80], np.linalg.norm(np.exp(out[..., :80].astype(np.float64)), axis=-1),
+                               rtol=1e-6)
+
+
+def test_masks_are_drawn_after_the_curves_and_off_by_default():
+    rng = np.random.default_rng(0)
+    audio = rng.uniform(0.1, 0.5, (8, 40, 81)).astype(np.float32)
+    plain = augment_channel(audio, np.random.default_rng(3), CFG, AUDIO["db_range"])
+    zero = augment_channel(audio, np.random.default_rng(3), dict(CFG, masks=0, mask_bands=12), AUDIO["db_range"])
+    np.testing.assert_array_equal(zero, plain)  # absent and 0 are the same run
+    out = augment_channel(audio, np.random.default_rng(3), MASKED, AUDIO["db_range"])
+    const = np.ptp(out[..., :80], axis=1) == 0
+    changed = (out[..., :80] != plain[..., :80]).any(axis=1)
+    np.testing.assert_array_equal(changed, const & changed)  # what changed is what the masks hold constant
+    assert changed.any()
+
+
+@pytest.mark.parametrize("bad, match", [(dict(CFG, mask=2), "unknown mask"),
+                                        (dict(CFG, masks=1.5, mask_bands=8), "masks must be .* whole"),
+                                        (dict(CFG, masks=2, mask_bands=-1), "mask_bands must be")])
+def test_bad_mask_settings_are_refused(bad, match):
+    from pipeline.data.speech_aug import check_settings
+    from pipeline.errors import UserError
+
+    with pytest.raises(UserError, match=match):
+        check_settings(bad)
