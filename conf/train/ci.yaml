@@ -15,8 +15,9 @@ speed_aug: 0.1                    # one speed factor per batch, uniform in [1 - 
 other_start_prob: 0.5             # first pose from another take (docs/findings.md: posture shortcut)
 # Not in the paper: each window's speech bands shifted by a drawn smooth curve in dB (pipeline/data/speech_aug.py):
 # a level in +-gain_db, a tilt of +-tilt_db from the lowest to the highest band, and eq_terms cosine ripples of
-# +-eq_db each; the energy moves with the bands' amplitude norm (null: off). Three seeds of the no_oration model
-# (README, issue 12): human-speech margin +0.082 / +0.081 / +0.077 against +0.071 / +0.058 / +0.014 without.
+# +-eq_db each; the energy moves with the bands' amplitude norm (null: off); optional `masks` spans of up to
+# `mask_bands` bands held at their window mean (SpecAugment; tried at 2 x 16, not kept). Three seeds of the
+# no_oration model (README, issue 12): human-speech margin +0.082 / +0.081 / +0.077 against +0.071 / +0.058 / +0.014 without.
 speech_aug: {gain_db: 3.0, tilt_db: 12.0, eq_db: 4.0, eq_terms: 3}
 temperature: 1.0                  # scale on sigma when drawing the training embedding
 optimizer:
