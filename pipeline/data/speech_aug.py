@@ -36,10 +36,14 @@ def shift_channel(audio: np.ndarray, curves_db: np.ndarray, db_range: float) -> 
     No top clip: loudness-normalised speech stays tens of dB below a full-scale band (48 dB in the corpus)."""
     bands = audio.shape[-1] - 1
     shift = (np.asarray(curves_db) * (math.log(10.0) / 20.0) / db_range).astype(np.float32)[:, None, :]
+    return _with_bands(audio, np.maximum(audio[..., :bands] + shift, 0.0))
+
+
+def _with_bands(audio: np.ndarray, mel: np.ndarray) -> np.ndarray:
+    """`audio` with its bands replaced by `mel`. The energy is the bands' amplitude norm: it changes by the factor
+    that norm changes (which keeps what the time resampling of a speed-augmented window did to it)."""
+    bands = audio.shape[-1] - 1
     old = audio[..., :bands]
-    mel = np.maximum(old + shift, 0.0)
-    # The energy is the bands' amplitude norm: it changes by the factor that norm changes (which keeps what the
-    # time resampling of a speed-augmented window did to it).
     ratio = np.linalg.norm(np.exp(mel), axis=-1, keepdims=True) / np.linalg.norm(np.exp(old), axis=-1, keepdims=True)
     return np.concatenate([mel, audio[..., bands:] * ratio], axis=-1).astype(np.float32)
 
@@ -61,11 +65,8 @@ def band_masks(n: int, bands: int, rng: np.random.Generator, masks: int, max_ban
 def mask_bands(audio: np.ndarray, masked: np.ndarray) -> np.ndarray:
     """Speech features (B, T, bands + 1) with window b's masked bands held at their mean over the window's frames,
     so that they carry its level but no timing; the energy scaled with the bands' amplitude norm."""
-    bands = audio.shape[-1] - 1
-    old = audio[..., :bands]
-    mel = np.where(masked[:, None, :], old.mean(axis=1, keepdims=True), old)
-    ratio = np.linalg.norm(np.exp(mel), axis=-1, keepdims=True) / np.linalg.norm(np.exp(old), axis=-1, keepdims=True)
-    return np.concatenate([mel, audio[..., bands:] * ratio], axis=-1).astype(np.float32)
+    old = audio[..., :-1]
+    return _with_bands(audio, np.where(masked[:, None, :], old.mean(axis=1, keepdims=True), old))
 
 
 def augment_channel(audio: np.ndarray, rng: np.random.Generator, cfg: Mapping[str, float],
