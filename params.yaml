@@ -206,7 +206,7 @@ synth:
     - -32.0
     - -14.0
   motion:
-    stroke_lag_s: 0.05
+    stroke_lag_s: 0.017
     stroke_min_gap: 1.0
     loop_max_gap_s: 1.5
     prep_scale: 1.3

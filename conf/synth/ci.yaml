@@ -85,7 +85,10 @@ room:
 
 # Motion (pipeline/data/synthetic.py), the same for every style.
 motion:
-  stroke_lag_s: 0.05        # stressed syllable onset -> stroke hit (a hand-speed minimum); about a consonant
+  # Stressed syllable onset -> stroke hit (a hand-speed minimum). At 0.05 (about a consonant) the hits sat 33 ms
+  # after the onsets librosa detects, and the model learnt that lag (67 ms late on human speech:
+  # benchmarks/beat_lag.py); at 0.017 they sit on them (README, issue 12).
+  stroke_lag_s: 0.017
   stroke_min_gap: 1.0       # a stressed syllable sooner than this x stroke_dur after the last hit gets no stroke
   loop_max_gap_s: 1.5       # hits of one phrase at most this far apart are joined by a loop (else: rest between)
   prep_scale: 1.3           # preparation from rest and return to rest take this x stroke_dur
