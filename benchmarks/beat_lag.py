@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 from omegaconf import OmegaConf
 
+from pipeline.cli import entry_point
 from pipeline.config import full_config
 from pipeline.evaluation import metrics as M
 from pipeline.evaluation import real_speech as RS
@@ -43,6 +44,7 @@ def lag_curve(positions: np.ndarray, names: Sequence[str], parents: np.ndarray, 
     return np.asarray(out, dtype=np.float64)
 
 
+@entry_point
 def main() -> None:
     """Generate, score at every lag, print key=value lines."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
