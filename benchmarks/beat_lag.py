@@ -53,6 +53,8 @@ def main() -> None:
     ap.add_argument("--max-lag", type=int, default=12, help="frames each side")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_intermixed_args()
+    if args.max_lag < 0:
+        ap.error(f"--max-lag must be >= 0 frames, got {args.max_lag}")
     cfg = OmegaConf.to_container(full_config([*args.overrides, f"paths.models={args.models}"]), resolve=True)
     ctx = Context(cfg)
     rcfg, bcfg = ctx.ecfg["real_speech"], ctx.ecfg["beat"]
