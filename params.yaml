@@ -705,6 +705,7 @@ generate:
   device: cpu
   threads: null
   loop_threads: 1
+  streams: null
   label_window: 512
   stage:
     workers: 2

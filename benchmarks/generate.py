@@ -4,9 +4,10 @@ Batch 1: 600 frames of speech with a 600-frame style example (style and speech e
 audio and BVH feature extraction timed apart), for the training-code loop (`ZeroEGGS.unroll`), the
 fused inference loop in fp32, and with bf16 / int8 weights in the per-frame matmuls, each with the
 frame loop on all threads or on one (`_loop1thread`: the process still has 2; chunk-wide work uses both).
-Batched: 64 clips generated in one batch. Prints key=value lines; `max_abs_err_vs_fp32` is the largest absolute
-difference of the raw pose output (y, 600 frames) between the fastest reduced-precision loop and fp32,
-`rel_err_vs_fp32` the same divided by the fp32 output's standard deviation.
+Batched: 64 clips generated in one batch, with the frame loop on one thread or split into `--threads` streams
+(`FusedDecoder(streams=...)`: each thread unrolls its share of the clips). Prints key=value lines;
+`max_abs_err_vs_fp32` is the largest absolute difference of the raw pose output (y, 600 frames) between the
+fastest reduced-precision loop and fp32, `rel_err_vs_fp32` the same divided by the fp32 output's standard deviation.
 """
 from __future__ import annotations
 
@@ -101,10 +102,13 @@ def main() -> None:
             mu, _ = model.encode_style(style_x)
             return model.unroll(model.encode_speech(audio_x), mu, pose0, rpos, rrot, gaze)["pose"]
 
-    decoders = {(p, lt): FusedDecoder(model, p, loop_threads=lt) for p in ("fp32", "bf16", "int8") for lt in (None, 1)}
+    precisions = ("fp32", "bf16", "int8")
+    decoders = {(p, lt, 1): FusedDecoder(model, p, loop_threads=lt) for p in precisions for lt in (None, 1)}
+    decoders.update({(p, 1, args.threads): FusedDecoder(model, p, loop_threads=1, streams=args.threads)
+                     for p in precisions})
 
-    def run_fused(precision: str, batch: int = 1, n: int = frames, loop_threads: int | None = None):
-        dec = decoders[(precision, loop_threads)]
+    def run_fused(precision: str, batch: int = 1, n: int = frames, loop_threads: int | None = None, streams: int = 1):
+        dec = decoders[(precision, loop_threads, streams)]
         with torch.inference_mode():
             mu, _ = model.encode_style(style_x.expand(batch, -1, -1))
             return dec.run(audio_x[:, :n].expand(batch, -1, -1), mu, pose0.expand(batch, -1), rpos.expand(batch, -1),
@@ -144,13 +148,18 @@ def main() -> None:
 
     n, batch = args.batch_frames, args.batch
     rates = {}
-    for precision, lt in (("int8", None), ("int8", 1), ("bf16", 1), ("fp32", 1)):
-        run_fused(precision, batch=batch, n=8, loop_threads=lt)
-        t_b, _ = _timed(lambda: run_fused(precision, batch=batch, n=n, loop_threads=lt), 1)
-        tag = precision + ("_loop1thread" if lt else "")
+    configs = [("int8", None, 1), ("int8", 1, 1), ("bf16", 1, 1), ("fp32", 1, 1)]
+    if args.threads > 1:
+        configs += [(p, 1, args.threads) for p in ("int8", "bf16", "fp32")]
+    for precision, lt, streams in configs:
+        run_fused(precision, batch=batch, n=8, loop_threads=lt, streams=streams)
+        t_b, _ = _timed(lambda: run_fused(precision, batch=batch, n=n, loop_threads=lt, streams=streams), 1)
+        tag = precision + ("_loop1thread" if lt else "") + (f"_streams{streams}" if streams > 1 else "")
         rates[tag] = batch * n / t_b
         print(f"frames_per_s_b{batch}_{tag}={rates[tag]:.0f}")
-    print(f"frames_per_s_b64={max(rates.values()):.0f}")
+    best = max(rates, key=rates.get)
+    print(f"config_b64={best}")
+    print(f"frames_per_s_b64={rates[best]:.0f}")
     print(f"loadavg_1min_end={os.getloadavg()[0]:.2f}")
     onnxruntime_figure(model, audio_x, style_x, pose0, args.repeats, args.threads)
 

@@ -53,6 +53,7 @@ precision_digits: 6    # decimals in the output BVH
 device: cpu
 threads: null         # torch intra-op threads for the CLI and stages (null: torch's default)
 loop_threads: 1        # threads inside the per-frame loop (small matmuls; see benchmarks/generate.py); null: all
+streams: null          # takes of one batch unrolled side by side, one thread each (null: torch's threads)
 label_window: 512      # frames per training window when building the label table
 # The DVC stages: python -m pipeline.stages.generate set=heldout|unseen
 stage:

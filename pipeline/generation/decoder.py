@@ -18,9 +18,14 @@ encoding the whole clip at once while memory stays bounded by the chunk size (pl
 Weights may be stored in bfloat16 or int8 (`precision`) for speed; the state, the gate arithmetic and the
 character update stay fp32. int8 uses per-output-channel weight scales and per-call dynamic activation
 quantisation (fbgemm's dynamic linear), which on CPUs with VNNI is several times faster at batch 1.
+
+A batch of takes may run as `streams` parts side by side, one thread each: the per-frame products of a few
+dozen rows are too small to split across cores inside each product (the synchronisation per product costs
+more than it saves), but the takes of a batch are independent, so each core can unroll its own share.
 """
 from __future__ import annotations
 
+import threading
 import warnings
 
 import numpy as np
@@ -93,9 +98,14 @@ class FusedDecoder:
     """The folded weights of one ZeroEGGS model and a loop that unrolls them over frames."""
 
     def __init__(self, model: ZeroEGGS, precision: str = "fp32", chunk: int = 512,
-                 loop_threads: int | None = None) -> None:
+                 loop_threads: int | None = None, streams: int | None = 1) -> None:
+        if streams is not None and int(streams) < 1:
+            raise ValueError(f"streams must be at least 1 (or None: torch's thread count), got {streams}")
         self.model = model
         self.precision = precision
+        # Batches of two or more takes: this many threads, each unrolling its share of the takes on one core
+        # (None: as many as torch's threads when `run` is called).
+        self.streams = None if streams is None else int(streams)
         # At batch 1 the per-frame matrix-vector products are too small to split across threads: the
         # synchronisation costs more than it saves, badly so on a busy machine. `loop_threads` caps the
         # threads inside the frame loop only; the chunk-wide matmuls keep torch's setting.
@@ -156,7 +166,6 @@ class FusedDecoder:
             self.skip_root = (out_std[:6, None] * w_s[:6]).to(f32)             # (6, D_e) raw root velocities
             self.skip_out = (out_std[:, None] * w_s).to(f32)                   # (Y, D_e) raw pose
 
-    @torch.inference_mode()
     def run(self, audio: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor, root_pos: torch.Tensor,
             root_rot: torch.Tensor, gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
         """Unroll like `ZeroEGGS.unroll`, from raw audio features (B, T, C) instead of speech embeddings.
@@ -164,6 +173,46 @@ class FusedDecoder:
         style (B, D_e) or per frame (B, T, D_e); first_pose raw y (B, Y); root_pos (B, 3); root_rot (B, 4);
         gaze_target (B, 3). Returns raw `pose` (B, T, Y), `root_pos` (B, T, 3), `root_rot` (B, T, 4), fp32.
         """
+        inputs = (audio, style, first_pose, root_pos, root_rot, gaze_target)
+        n = min(torch.get_num_threads() if self.streams is None else self.streams, audio.shape[0])
+        if n <= 1:
+            return self._run(*inputs)
+        return self._run_streams(n, inputs)
+
+    def _run_streams(self, n: int, inputs: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
+        """`_run` on n parts of the batch at once, one thread each; the parts' outputs concatenated in order."""
+        parts = list(zip(*(x.tensor_split(n) for x in inputs)))
+        results: list[dict[str, torch.Tensor] | None] = [None] * n
+        errors: list[BaseException] = []
+
+        def work(k: int) -> None:
+            try:
+                torch.set_num_threads(1)  # the thread's own OpenMP setting: its ops run on this thread alone
+                results[k] = self._run(*parts[k])
+            except BaseException as err:  # re-raised in the calling thread
+                errors.append(err)
+
+        threads = torch.get_num_threads()
+        # One thread per part; torch's process-wide setting stays at 1 until all are done, so that no part's
+        # products start a pool of their own.
+        torch.set_num_threads(1)
+        try:
+            workers = [threading.Thread(target=work, args=(k,), name=f"decoder-stream-{k}") for k in range(1, n)]
+            for w in workers:
+                w.start()
+            work(0)
+            for w in workers:
+                w.join()
+        finally:
+            torch.set_num_threads(threads)
+        if errors:
+            raise errors[0]
+        return {key: torch.cat([r[key] for r in results], 0) for key in results[0]}
+
+    @torch.inference_mode()
+    def _run(self, audio: torch.Tensor, style: torch.Tensor, first_pose: torch.Tensor, root_pos: torch.Tensor,
+             root_rot: torch.Tensor, gaze_target: torch.Tensor) -> dict[str, torch.Tensor]:
+        """`run` on one thread of control (inference mode is per thread, so each stream enters it)."""
         model, H = self.model, self.H
         batch, frames, _ = audio.shape
         if style.dim() == 2:

@@ -104,8 +104,11 @@ class Generator:
         precision = str(g.precision)
         if precision not in PRECISIONS:
             raise UserError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
-        loop = g.get("loop_threads")
-        self.decoder = FusedDecoder(self.model, precision, int(g.chunk_frames), None if loop is None else int(loop))
+        loop, streams = g.get("loop_threads"), g.get("streams")
+        if streams is not None and (isinstance(streams, bool) or not isinstance(streams, int) or streams < 1):
+            raise UserError(f"generate.streams must be an integer >= 1 or null (torch's threads), got {streams!r}")
+        self.decoder = FusedDecoder(self.model, precision, int(g.chunk_frames), None if loop is None else int(loop),
+                                    streams)
         self._labels: LabelTable | None = None
 
     # ------------------------------------------------------------------------------------------ inputs

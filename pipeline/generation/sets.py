@@ -118,7 +118,8 @@ def run(set_name: str, cfg: DictConfig) -> pd.DataFrame:
     """Generate one output set; returns its manifest.
 
     With `stage.workers` > 1 the jobs run in that many processes, the cores split between them. Each job is
-    seeded on its own and the per-frame loop runs on one thread either way; only the batched products (speech
+    seeded on its own and each take's per-frame loop runs on one thread either way (a job's seeds side by side
+    in `generate.streams` threads where a process has several); only the batched products (speech
     encoding, decoding the poses) split across fewer threads, which moves some values by the last printed
     digit of the BVH (4e-5 at most on the default run). The same settings on the same machine give the same
     files.

@@ -94,6 +94,25 @@ def test_samples_use_consecutive_seeds(gen, ws, tmp_path) -> None:
     assert [p.name for p in paths] == ["s_0.bvh", "s_1.bvh", "s_2.bvh"]
 
 
+def test_samples_in_streams_are_the_takes_of_one_stream(ws) -> None:
+    from pipeline.generation.generator import Generator, generate_options
+
+    takes = {}
+    for streams in (1, 3):
+        gen = Generator(None, generate_options([f"checkpoint={ws.checkpoint}", f"streams={streams}"]))
+        assert gen.decoder.streams == streams
+        takes[streams] = gen.generate(ws.talk, str(ws.happy), seed=10, samples=3)
+    # the same takes in the same order; a part of one row is another product shape (the last digits move)
+    assert [r.seed for r in takes[3]] == [10, 11, 12]
+    for a, b in zip(takes[1], takes[3]):
+        np.testing.assert_array_equal(a.embedding, b.embedding)
+        np.testing.assert_allclose(b.pose, a.pose, atol=1e-4)
+        np.testing.assert_allclose(b.root_pos, a.root_pos, atol=1e-3)
+    assert np.ptp(np.stack([r.pose for r in takes[1]]), axis=0).max() > 1e-2  # three different takes
+    with pytest.raises(UserError, match="generate.streams"):
+        Generator(None, generate_options([f"checkpoint={ws.checkpoint}", "streams=0"]))
+
+
 def test_blend_embedding_is_the_weighted_mix_of_the_draws(gen, ws) -> None:
     [mix] = gen.generate(ws.talk, [str(ws.happy), str(ws.sad)], weights=[3, 1], seed=5, temperature=0.0)
     mu, _ = encode_examples(gen.model, [gen.example(ws.happy).anim, gen.example(ws.sad).anim])

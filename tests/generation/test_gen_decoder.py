@@ -82,3 +82,34 @@ def test_loop_threads_change_nothing_but_speed() -> None:
     b = FusedDecoder(m, chunk=30, loop_threads=1).run(audio, style, pose, rpos, rrot, gaze)
     assert torch.get_num_threads() == before
     torch.testing.assert_close(a["pose"], b["pose"], rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("streams,batch", [(2, 5), (3, 3), (4, 2)])
+def test_streams_give_the_takes_of_one_batch(streams, batch) -> None:
+    m = _model(2, style_skip=True)
+    audio, style, pose, rpos, rrot, gaze = _inputs(m, batch, 70, True)
+    before = torch.get_num_threads()
+    one = FusedDecoder(m, chunk=30, streams=1).run(audio, style, pose, rpos, rrot, gaze)
+    split = FusedDecoder(m, chunk=30, streams=streams).run(audio, style, pose, rpos, rrot, gaze)
+    assert torch.get_num_threads() == before
+    # each take alone, so that a part put back in the wrong place could not pass
+    alone = [FusedDecoder(m, chunk=30).run(*(x[b:b + 1] for x in (audio, style, pose, rpos, rrot, gaze)))
+             for b in range(batch)]
+    for key in ("pose", "root_pos", "root_rot"):
+        assert split[key].shape == one[key].shape
+        torch.testing.assert_close(split[key], one[key], rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(split[key], torch.cat([a[key] for a in alone]), rtol=1e-5, atol=1e-5)
+
+
+def test_an_error_in_a_stream_reaches_the_caller() -> None:
+    m = _model(1)
+    audio, style, pose, rpos, rrot, gaze = _inputs(m, 4, 20, False)
+    before = torch.get_num_threads()
+    with pytest.raises(RuntimeError):  # a first pose of the wrong width fails inside every stream
+        FusedDecoder(m, streams=2).run(audio, style, pose[:, :-1], rpos, rrot, gaze)
+    assert torch.get_num_threads() == before
+
+
+def test_streams_must_be_positive() -> None:
+    with pytest.raises(ValueError):
+        FusedDecoder(_model(1), streams=0)
