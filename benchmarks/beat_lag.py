@@ -28,8 +28,6 @@ from pipeline.evaluation import metrics as M
 from pipeline.evaluation import real_speech as RS
 from pipeline.evaluation.context import Context
 from pipeline.generation.generator import Generator
-from pipeline.generation.sets import central_window
-from pipeline.motion.kinematics import fk
 
 
 def lag_curve(positions: np.ndarray, names: Sequence[str], parents: np.ndarray, dt: float, onsets: np.ndarray,
@@ -66,10 +64,7 @@ def main() -> None:
     lags = np.arange(-args.max_lag, args.max_lag + 1)
 
     def generated(speech: np.ndarray, ex: dict, seed: int, samples: int) -> list[np.ndarray]:
-        start, stop = central_window(int(ex["frames"]), style_max)
-        res = gen.generate(speech, [ex["bvh"]], frames=f"{start} {stop}", seed=seed, samples=samples,
-                           first_pose="mean", weights=[1.0], transitions=[])
-        return [fk(r.quats, r.positions, parents)[1] for r in res]
+        return [pos for _, pos in RS.generate_positions(gen, speech, ex, seed, samples, style_max)]
 
     curves: dict[str, list[np.ndarray]] = {"human": [], "synthetic_gt": [], "synthetic_model": []}
     for clip in RS.list_clips(Path(str(rcfg["clips_dir"]))):

@@ -134,6 +134,17 @@ def style_examples(gt: pd.DataFrame, styles: Sequence[str], split: str, path: Pa
     return out
 
 
+def generate_positions(gen: Any, speech: np.ndarray, example: Mapping[str, Any], seed: int, samples: int,
+                       style_max_frames: int) -> list[tuple[int, np.ndarray]]:
+    """(seed, global joint positions (F, J, 3)) of `samples` takes generated from speech features with a style
+    example (its central `style_max_frames`), from the training mean pose; seeds seed, seed + 1, ..."""
+    start, stop = central_window(int(example["frames"]), style_max_frames)
+    results = gen.generate(speech, [example["bvh"]], frames=f"{start} {stop}", seed=seed, samples=samples,
+                           first_pose="mean", weights=[1.0], transitions=[])
+    parents = np.asarray(gen.skeleton.parents)
+    return [(res.seed, fk(res.quats, res.positions, parents)[1]) for res in results]
+
+
 def generate_scores(gen: Any, clips: Sequence[Path], examples: Sequence[Mapping[str, Any]],
                     onsets: Any, rcfg: Mapping[str, Any], beat_cfg: Mapping[str, Any],
                     style_max_frames: int) -> tuple[list[dict[str, Any]], list[np.ndarray]]:
@@ -147,14 +158,11 @@ def generate_scores(gen: Any, clips: Sequence[Path], examples: Sequence[Mapping[
         feats.append(speech)
         clip_onsets = onsets(clip)
         for ex in examples:
-            start, stop = central_window(int(ex["frames"]), style_max_frames)
-            results = gen.generate(speech, [ex["bvh"]], frames=f"{start} {stop}", seed=int(rcfg["seed"]),
-                                   samples=int(rcfg["seeds"]), first_pose="mean", weights=[1.0], transitions=[])
-            for res in results:
-                _, gpos = fk(res.quats, res.positions, parents)
+            for seed, gpos in generate_positions(gen, speech, ex, int(rcfg["seed"]), int(rcfg["seeds"]),
+                                                 style_max_frames):
                 matched, shifted = clip_pair(gpos, names, parents, dt, clip_onsets, beat_cfg,
                                              float(rcfg["min_shift_s"]))
-                rows.append({"clip": clip.stem, "style": ex["style"], "seed": res.seed, "matched": matched,
+                rows.append({"clip": clip.stem, "style": ex["style"], "seed": seed, "matched": matched,
                              "shifted": shifted})
         log.info("real speech %s: %s", clip.name, ", ".join(f"{r['matched']:.3f}/{r['shifted']:.3f}"
                                                            for r in rows if r["clip"] == clip.stem))
