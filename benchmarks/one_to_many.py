@@ -36,7 +36,7 @@ from pipeline.config import full_config
 from pipeline.data import synthetic as S
 from pipeline.data.zeggs_skeleton import standing_hips_height, zeggs_skeleton
 from pipeline.evaluation import metrics as M
-from pipeline.evaluation.data import load_motion
+from pipeline.evaluation.data import Motion, load_motion
 from pipeline.evaluation.scores import gt_diversity
 from pipeline.motion.bvh import local_to_bvh, write_bvh
 
@@ -70,7 +70,7 @@ def main() -> None:
     draws: list[list] = []
     rejittered: list[list] = []
     with tempfile.TemporaryDirectory() as tmp:
-        def read_back(take: S.Take, style: str) -> object:
+        def read_back(take: S.Take, style: str) -> Motion:
             path = Path(tmp) / "draw.bvh"
             write_bvh(path, local_to_bvh(skel.names, skel.parents, skel.offsets, take.quats, take.positions, 1 / fps))
             return load_motion(path, fps, cfg["features"], style=style)
@@ -84,7 +84,7 @@ def main() -> None:
                 rng = S.take_rng(seed, number, DRAW_STREAM + d)
                 motions.append(read_back(S.generate_motion(skel, params, events, n, fps, timing, rng), style))
                 jittered = S.take_params(table[style], synth["jitter"], S.take_rng(seed, number, 2 * DRAW_STREAM + d))
-                rng = S.take_rng(seed, number, DRAW_STREAM + d)
+                rng = S.take_rng(seed, number, DRAW_STREAM + d)  # draw d's gesture stream again, from its start
                 others.append(read_back(S.generate_motion(skel, jittered, events, n, fps, timing, rng), style))
             draws.append(motions)
             rejittered.append(others)
