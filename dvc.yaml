@@ -164,6 +164,7 @@ stages:
       - pipeline/model/character.py
       - pipeline/model/folded.py
       - pipeline/model/generator.py
+      - pipeline/model/gesture_latent.py
       - pipeline/model/losses.py
       - pipeline/model/speech_encoder.py
       - pipeline/model/style_encoder.py
@@ -231,6 +232,7 @@ stages:
         - pipeline/model/character.py
         - pipeline/model/folded.py
         - pipeline/model/generator.py
+        - pipeline/model/gesture_latent.py
         - pipeline/model/speech_encoder.py
         - pipeline/model/style_encoder.py
         - pipeline/model/zeggs.py
@@ -283,6 +285,7 @@ stages:
         - pipeline/model/character.py
         - pipeline/model/folded.py
         - pipeline/model/generator.py
+        - pipeline/model/gesture_latent.py
         - pipeline/model/speech_encoder.py
         - pipeline/model/style_encoder.py
         - pipeline/model/zeggs.py
@@ -345,6 +348,7 @@ stages:
       - pipeline/model/character.py
       - pipeline/model/folded.py
       - pipeline/model/generator.py
+      - pipeline/model/gesture_latent.py
       - pipeline/model/speech_encoder.py
       - pipeline/model/style_encoder.py
       - pipeline/model/zeggs.py

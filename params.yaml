@@ -597,6 +597,10 @@ model:
     zero_init_output: true
     style_skip: true
     posture_anchor: true
+  gesture_latent:
+    dim: 0
+    chunk: 16
+    hidden: 64
 train:
   features_dir: data/processed/features
   out_dir: models
@@ -649,6 +653,7 @@ train:
     foot_contact: 0.0
     contact_height: 5.0
     contact_vspeed: 15.0
+    latent_kl: 0.2
   kl:
     max_weight: 0.2
     center: 500
@@ -675,6 +680,7 @@ generate:
   transitions: null
   blend_seconds: 1.0
   temperature: 1.0
+  latent_temperature: 1.0
   seed: 1234
   samples: 1
   first_pose: example

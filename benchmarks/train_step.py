@@ -114,7 +114,7 @@ def iteration(model, opt, loss_fn, batch_t, precision: str, it: int,
     """One timed training iteration; returns the phase times and the loss."""
     t0 = _sync(device)
     with autocast(device, precision):
-        out = forward(model, batch_t, 1.0)
+        out = forward(model, batch_t, 1.0, posterior=True)
     t1 = _sync(device)
     loss, _ = loss_fn(out, batch_t, it)
     t2 = _sync(device)

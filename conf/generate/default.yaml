@@ -12,6 +12,7 @@ weights: null          # blend weights, one per style (normalised to sum 1; defa
 transitions: null      # seconds at which each style takes over (first 0): a schedule instead of a blend
 blend_seconds: 1.0     # length of each smooth (smoothstep) transition
 temperature: 1.0       # scale on the style posterior's sigma: 0 = its mean, larger = more random
+latent_temperature: 1.0  # scale on a gesture-latent model's N(0, I) draws (model.gesture_latent); 0 = z of 0
 seed: 1234
 samples: 1             # sample k uses seed + k; with more than one, `_k` is added to the file names
 first_pose: example    # example (the first style clip's first frame) | mean (training mean pose) | a BVH path

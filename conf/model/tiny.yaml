@@ -35,3 +35,10 @@ generator:
   # Measured in a 600-iteration no_oration run: Oration's hands 170.5 cm against 171.5 ground truth (128.8
   # without), seed diversity 0.87 against 3.5 (README, issue 17).
   posture_anchor: true
+# Not in the paper: a gesture latent, one `dim`-d vector per `chunk` frames (pipeline/model/gesture_latent.py), read
+# from the target window in training (a KL term, train.loss.latent_kl, pulls it to N(0, I)) and drawn from N(0, I)
+# per seed at generation, so that a seed can draw other gestures for the same speech and style. dim 0: off.
+# Measured at dim 8, chunk 16, KL 0.01-1.0 (600-iteration no_oration runs, two seeds): held-out seed diversity
+# at most 0.075 x GT against 0.028-0.044 without, beat and human-speech margins lower by up to 0.08 (README,
+# issue 17): not kept. Offline only: streaming and the ONNX export refuse it.
+gesture_latent: {dim: 0, chunk: 16, hidden: 64}

@@ -53,6 +53,10 @@ loss:
   foot_contact: 0.0
   contact_height: 5.0             # cm above the foot's lowest point in the window
   contact_vspeed: 15.0            # cm/s
+  # KL weight of a gesture latent (model.gesture_latent; unused without one), constant from the first iteration:
+  # annealed in late, the decoder would learn to lean on a latent that the prior then cannot supply. At 1.0 the latent
+  # stayed unused (0.006 nats per dim); at 0.2 it carried 0.7, at 0.01 3 (README, issue 17).
+  latent_kl: 0.2
 kl:                               # weight = min(max_weight, logistic(growth * (iteration - center)))
   max_weight: 0.2
   center: 500

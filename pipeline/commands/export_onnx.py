@@ -156,6 +156,8 @@ def _export_one(module: nn.Module, args: tuple, names_in: list[str], names_out: 
 @torch.no_grad()
 def export_graphs(model: ZeroEGGS, folder: Path, opset: int) -> dict[str, Path]:
     """Write the four graphs of `model` (eval mode) as folder/NAME.onnx; returns their paths by name."""
+    if model.gesture_latent is not None:
+        raise UserError("ONNX export does not include a gesture latent (model.gesture_latent)")
     paths = {}
     for name, (module, args, ins, outs, dyn) in _graphs(model.eval()).items():
         log.info("exporting %s", name)

@@ -46,6 +46,9 @@ log = logging.getLogger(__name__)
 
 # generate.gaze_target: a point straight ahead of the start, or the first-pose clip's own target (the authors')
 GAZE_TARGETS = ("ahead", "first_pose")
+# A gesture latent's draws come from their own numpy stream beside the style draw's (Generator(seed + k)), so
+# a latent model draws the same style embeddings as the same seed without one.
+LATENT_STREAM = 1
 
 
 @dataclass
@@ -262,6 +265,19 @@ class Generator:
             return track.astype(np.float32)
         return offsets[0] if len(offsets) == 1 else blend(offsets, weights)
 
+    def latent_tracks(self, n_frames: int, seed: int, samples: int) -> np.ndarray | None:
+        """What a gesture-latent model's prior draws add to the style input: (samples, T, D_e), sample k's z from
+        numpy Generator((seed + k, LATENT_STREAM)) scaled by `generate.latent_temperature`; None without a latent."""
+        lat = self.model.gesture_latent
+        if lat is None:
+            return None
+        scale = float(self.cfg.generate.get("latent_temperature", 1.0))
+        chunks = -(-n_frames // lat.chunk)
+        z = np.stack([np.random.default_rng((seed + k, LATENT_STREAM)).standard_normal((chunks, lat.dim))
+                      for k in range(samples)]) * scale
+        with torch.inference_mode():
+            return self.model.latent_track(torch.as_tensor(z, dtype=torch.float32), n_frames).numpy()
+
     def run(self, speech: np.ndarray, style: np.ndarray, first_pose: np.ndarray,
             gaze_target: np.ndarray | None = None, offset: np.ndarray | None = None) -> list[dict[str, np.ndarray]]:
         """The network on a batch: speech (B, T, 81), style (B, D) or (B, T, D), first pose (B, Y), raw;
@@ -325,8 +341,11 @@ class Generator:
                                    float(g.blend_seconds if blend_seconds is None else blend_seconds), pca, comp,
                                    float(g.pca.amount if pca_amount is None else pca_amount))
                   for k in range(samples)]
-        per_frame = any(t.ndim == 2 for t in tracks)
+        latents = self.latent_tracks(n_frames, seed, samples)
+        per_frame = latents is not None or any(t.ndim == 2 for t in tracks)
         style_batch = np.stack([np.broadcast_to(t, (n_frames, t.shape[-1])) if per_frame else t for t in tracks])
+        if latents is not None:
+            style_batch = style_batch + latents
         offset = self.offset_track(posteriors, n_frames, plain(weights if weights is not None else g.weights),
                                    plain(transitions if transitions is not None else g.transitions),
                                    float(g.blend_seconds if blend_seconds is None else blend_seconds))

@@ -408,6 +408,11 @@ class StreamingGenerator:
                  temperature: float) -> None:
         """`gain`: linear loudness gain, or None to measure it on the first `calibrate_seconds`; `rng` and
         `temperature` draw live style changes given as posteriors (rng None: embeddings only)."""
+        if gen.model.gesture_latent is not None:
+            # frame t's latent interpolates towards the next chunk's, and the offline take holds the last chunk's
+            # to the end, which a stream cannot know until it ends
+            raise UserError("streaming does not draw a gesture latent (model.gesture_latent): generate offline",
+                            gen.checkpoint)
         self.gen, self.style = gen, style
         self.fps = gen.fps
         self.sample_rate = int(sample_rate)

@@ -161,6 +161,8 @@ class LossFn:
         self.divisor = float(tcfg["loss"]["divisor"])
         self.std_w = float(tcfg["loss"]["std_match"])
         self.energy_w = float(tcfg["loss"]["energy_match"])
+        # gesture latent's KL weight (absent from configs written before it existed; unused without a latent)
+        self.latent_kl_w = float(tcfg["loss"].get("latent_kl", 0.2))
         self.energy_floor = float(tcfg["loss"]["energy_floor"]) if self.energy_w else None
         reduce = tcfg["loss"]["std_match_reduce"]
         if reduce not in STD_MATCH_REDUCE:
@@ -185,10 +187,17 @@ class LossFn:
         sm = std_match(pred["pose"], target["pose"], self.model.anim_output_mean,
                        self.model.anim_output_std, self.std_blocks) if self.std_w else None
         loss = total_loss(terms, self.weights, self.divisor, kl, kl_w, sm, self.std_w, self.energy_w, self.contact_w)
+        latent_kl = None
+        if "latent_mu" in out:  # constant weight from the start: no annealing, so the decoder never learns to
+            # lean on a latent that the prior later cannot supply
+            latent_kl = kl_divergence(out["latent_mu"].float(), out["latent_logvar"].float())
+            loss = loss + self.latent_kl_w * latent_kl / self.divisor
         parts = {k: float(self.weights[k]) * terms[k].item() / self.divisor for k in TERMS}
         parts.update(kl=kl.item(), kl_weight=kl_w, std_match=0.0 if sm is None else sm.item(),
                      energy_match=terms["energy"].item() if "energy" in terms else 0.0,
                      foot_contact=terms["foot_contact"].item() if "foot_contact" in terms else 0.0, loss=loss.item())
+        if latent_kl is not None:
+            parts["latent_kl"] = latent_kl.item()
         return loss, parts
 
     def reconstruction(self, pred: Mapping[str, torch.Tensor], b: Mapping[str, torch.Tensor]) -> float:
@@ -210,10 +219,13 @@ def autocast(device: torch.device, precision: str):
     raise UserError(f"train.precision must be fp32, bf16 or auto, got {precision!r}")
 
 
-def forward(model: torch.nn.Module, b: Mapping[str, torch.Tensor], temperature: float) -> dict[str, torch.Tensor]:
-    """Run the (possibly DDP-wrapped) model on a batch from its first frame (no teacher forcing)."""
+def forward(model: torch.nn.Module, b: Mapping[str, torch.Tensor], temperature: float,
+            posterior: bool = False) -> dict[str, torch.Tensor]:
+    """Run the (possibly DDP-wrapped) model on a batch from its first frame (no teacher forcing); `posterior`:
+    a gesture latent is drawn from the target's posterior (training), else it is the prior's mean."""
     return model(b["audio"], b["style"], b["first_pose"], b["root_pos"][:, 0], b["root_rot"][:, 0],
-                 b["gaze_target"], style_lengths=b["style_lengths"], temperature=temperature)
+                 b["gaze_target"], style_lengths=b["style_lengths"], temperature=temperature,
+                 target_pose=b["pose"] if posterior else None)
 
 
 def mean_pose_prediction(model: ZeroEGGS, b: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -364,7 +376,7 @@ def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = 
         for it in range(start, iters):
             b = feed.next(device)
             with autocast(device, str(tcfg["precision"])):
-                out_ = forward(net, b, temperature)
+                out_ = forward(net, b, temperature, posterior=True)
             loss, parts = loss_fn(out_, b, it)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -421,9 +433,10 @@ LOSS_COLUMNS = ["iter", "loss", "lr", "kl", "kl_weight", "std_match", "energy_ma
 
 def write_loss_table(path: Path, history: Sequence[Mapping[str, float]]) -> None:
     """The loss table (plots/loss.csv) of the iterations so far, written atomically."""
+    columns = LOSS_COLUMNS + [c for c in ("latent_kl",) if any(c in h for h in history)]
     with atomic_path(path) as tmp:
-        lines = [",".join(LOSS_COLUMNS)] + [",".join(f"{h.get(c, float('nan')):.6g}" for c in LOSS_COLUMNS)
-                                            for h in history]
+        lines = [",".join(columns)] + [",".join(f"{h.get(c, float('nan')):.6g}" for c in columns)
+                                       for h in history]
         tmp.write_text("\n".join(lines) + "\n")
 
 

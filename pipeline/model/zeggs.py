@@ -19,6 +19,7 @@ from pipeline.errors import UserError
 from pipeline.model.character import advance_root, rotate_yaw, safe_std, yaw_of
 from pipeline.model.folded import folded_unroll
 from pipeline.model.generator import GestureGenerator
+from pipeline.model.gesture_latent import GestureLatent
 from pipeline.model.speech_encoder import SpeechEncoder
 from pipeline.model.style_encoder import StyleEncoder, sample_embedding
 from pipeline.motion import features
@@ -49,7 +50,7 @@ class ZeroEGGS(nn.Module):
     folded: bool = True
 
     def __init__(self, n_joints: int, audio_dim: int, speech: Mapping, style: Mapping, generator: Mapping,
-                 dt: float = 1.0 / 60.0) -> None:
+                 dt: float = 1.0 / 60.0, gesture_latent: Mapping | None = None) -> None:
         super().__init__()
         self.layout = PoseLayout(n_joints)
         self.dt = dt
@@ -72,6 +73,11 @@ class ZeroEGGS(nn.Module):
         # posture_anchor (not in the paper; docs/departures.md): the decoder works relative to the style example's
         # mean posture instead of the training mean, so an unseen style's posture comes from its example.
         self.posture_anchor = bool(generator.get("posture_anchor", False))
+        # gesture_latent (not in the paper; pipeline.model.gesture_latent): a per-chunk latent added to the style
+        # input per frame. dim 0 (or a config without the key): none, and the state dict is the paper model's.
+        lat = dict(gesture_latent or {})
+        self.gesture_latent = GestureLatent(self.layout.output_dim, style["embedding_dim"], int(lat["dim"]),
+                                            int(lat["chunk"]), int(lat["hidden"])) if int(lat.get("dim", 0)) else None
         for key, dim in zip(STAT_KEYS, (self.layout.input_dim,) * 2 + (self.layout.output_dim,) * 2 + (audio_dim,) * 2):
             init = torch.ones(dim) if key.endswith("std") else torch.zeros(dim)
             self.register_buffer(key, init)
@@ -186,21 +192,48 @@ class ZeroEGGS(nn.Module):
     def forward(self, audio: torch.Tensor, style_anim: torch.Tensor, first_pose: torch.Tensor,
                 root_pos: torch.Tensor, root_rot: torch.Tensor, gaze_target: torch.Tensor,
                 style_lengths: torch.Tensor | None = None, temperature: float = 1.0,
-                generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+                generator: torch.Generator | None = None, target_pose: torch.Tensor | None = None,
+                latent: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Encode speech and style, draw e, unroll; adds `mu`, `logvar`, `embedding` to unroll's outputs.
 
         With `posture_anchor` the unroll runs on poses less the example's `posture_offset` (from the first
-        pose on) and the offset is added back to every output pose."""
+        pose on) and the offset is added back to every output pose. With a gesture latent, z per chunk is
+        `latent` (B, K, dim) if given, else drawn from the posterior of `target_pose` (raw (B, T, Y), training;
+        adds `latent_mu`, `latent_logvar`), else the prior's mean 0."""
         mu, logvar = self.encode_style(style_anim, style_lengths)
         embedding = sample_embedding(mu, logvar, temperature, generator)
         unroll = self.unroll_folded if self.folded and self.fold_pays(audio.shape[0], audio.shape[1]) else self.unroll
         offset = self.posture_offset(style_anim, style_lengths) if self.posture_anchor else None
         start = first_pose if offset is None else first_pose - offset
-        out = unroll(self.encode_speech(audio), embedding, start, root_pos, root_rot, gaze_target)
+        style, extra = embedding, {}
+        if self.gesture_latent is not None:
+            style, extra = self._with_latent(embedding, audio.shape[1], target_pose, offset, latent, generator)
+        out = unroll(self.encode_speech(audio), style, start, root_pos, root_rot, gaze_target)
         if offset is not None:
             out["pose"] = out["pose"] + offset[:, None]
-        out.update(mu=mu, logvar=logvar, embedding=embedding)
+        out.update(mu=mu, logvar=logvar, embedding=embedding, **extra)
         return out
+
+    def _with_latent(self, embedding: torch.Tensor, frames: int, target_pose: torch.Tensor | None,
+                     offset: torch.Tensor | None, latent: torch.Tensor | None,
+                     generator: torch.Generator | None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The per-frame style input e + P interp(z) and the latent posterior's outputs (if one was read)."""
+        lat, extra = self.gesture_latent, {}
+        if latent is None and target_pose is not None:
+            # the posterior reads the motion around the example's posture (the anchor gives the posture itself)
+            pose = target_pose if offset is None else target_pose - offset[:, None]
+            z_mu, z_logvar = lat.posterior((pose - self.anim_output_mean) / safe_std(self.anim_output_std))
+            latent = sample_embedding(z_mu, z_logvar, 1.0, generator)
+            extra = {"latent_mu": z_mu, "latent_logvar": z_logvar}
+        elif latent is None:
+            latent = embedding.new_zeros(embedding.shape[0], -(-frames // lat.chunk), lat.dim)
+        return embedding[:, None] + lat.frames(latent, frames), extra
+
+    def latent_track(self, latent: torch.Tensor, frames: int) -> torch.Tensor:
+        """Chunk latents (B, K, dim) -> what they add to the style embedding per frame (B, frames, D_e)."""
+        if self.gesture_latent is None:
+            raise ValueError("this model has no gesture latent")
+        return self.gesture_latent.frames(latent, frames)
 
 
 def build_model(cfg: DictConfig | Mapping, n_joints: int | None = None, audio_dim: int | None = None,
@@ -210,4 +243,5 @@ def build_model(cfg: DictConfig | Mapping, n_joints: int | None = None, audio_di
     return ZeroEGGS(int(n_joints if n_joints is not None else cfg["n_joints"]),
                     int(audio_dim if audio_dim is not None else cfg["audio_dim"]),
                     cfg["speech"], cfg["style"], cfg["generator"],
-                    dt=float(dt if dt is not None else cfg.get("dt", 1.0 / 60.0)))
+                    dt=float(dt if dt is not None else cfg.get("dt", 1.0 / 60.0)),
+                    gesture_latent=cfg.get("gesture_latent"))
