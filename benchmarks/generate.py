@@ -5,7 +5,9 @@ audio and BVH feature extraction timed apart), for the training-code loop (`Zero
 fused inference loop in fp32, and with bf16 / int8 weights in the per-frame matmuls, each with the
 frame loop on all threads or on one (`_loop1thread`: the process still has 2; chunk-wide work uses both).
 Batched: 64 clips generated in one batch, with the frame loop on one thread or split into `--threads` streams
-(`FusedDecoder(streams=...)`: each thread unrolls its share of the clips). Prints key=value lines;
+(`FusedDecoder(streams=...)`: each thread unrolls its share of the clips). The bf16 and int8 runs encode the
+style examples as `Generator` does at those precisions: in bf16 where the CPU has bf16 dot products
+(`style_encoder_bf16_when_reduced`), else in fp32. Prints key=value lines;
 `max_abs_err_vs_fp32` is the largest absolute difference of the raw pose output (y, 600 frames) between the
 fastest reduced-precision loop and fp32, `rel_err_vs_fp32` the same divided by the fp32 output's standard deviation.
 """
@@ -29,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from pipeline import audio as audio_mod  # noqa: E402
 from pipeline.generation.decoder import FusedDecoder  # noqa: E402
+from pipeline.generation.style import native_bf16, style_autocast  # noqa: E402
 from pipeline.model.zeggs import build_model  # noqa: E402
 from pipeline.motion import bvh as bvh_mod  # noqa: E402
 from pipeline.motion.bvh_bench import synthetic_bvh  # noqa: E402
@@ -110,12 +113,15 @@ def main() -> None:
     def run_fused(precision: str, batch: int = 1, n: int = frames, loop_threads: int | None = None, streams: int = 1):
         dec = decoders[(precision, loop_threads, streams)]
         with torch.inference_mode():
-            mu, _ = model.encode_style(style_x.expand(batch, -1, -1))
+            with style_autocast(model, precision):  # as `Generator` encodes its examples at this precision
+                mu = model.encode_style(style_x.expand(batch, -1, -1))[0].float()
             return dec.run(audio_x[:, :n].expand(batch, -1, -1), mu, pose0.expand(batch, -1), rpos.expand(batch, -1),
                            rrot.expand(batch, -1), gaze.expand(batch, -1))["pose"]
 
     print(f"params={n_params}")
     print(f"threads={torch.get_num_threads()}")
+    # bf16 and int8 generation encode the style examples in bf16 where the CPU has bf16 dot products
+    print(f"style_encoder_bf16_when_reduced={str(native_bf16()).lower()}")
     # the machine is shared: a load above the core count inflates every figure below
     print(f"loadavg_1min_start={os.getloadavg()[0]:.2f}")
     print(f"feature_extraction_ms={1e3 * (t_bvh + t_audio):.1f}")

@@ -143,7 +143,7 @@ class Generator:
         path = Path(text)
         if path.suffix.lower() == ".bvh":
             ex = self.example(path, frames)
-            mu, logvar = encode_examples(self.model, [ex.anim])
+            mu, logvar = encode_examples(self.model, [ex.anim], precision=self.decoder.precision)
             rng = "" if ex.frames == (0, ex.bvh.n_frames) else f"[{ex.frames[0]}:{ex.frames[1]}]"
             offset = None
             if self.model.posture_anchor:

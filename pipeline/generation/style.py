@@ -6,6 +6,7 @@ opposite of the authors' code, which divides by it (docs/authors.md, "Network").
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -113,9 +114,27 @@ def load_example(path: str | Path, skeleton: Skeleton, features_cfg: Mapping, fp
     return StyleExample(path, feats.anim.astype(np.float32), bvh, (start, stop))
 
 
+def native_bf16() -> bool:
+    """Whether this CPU has bf16 dot-product instructions (AVX512-BF16 or AMX), where oneDNN's bf16 matmuls beat
+    fp32 (4.6x for a 64-row product on one core of an AVX-512 EPYC); elsewhere bf16 is emulated and slower."""
+    checks = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in checks)
+
+
+def style_autocast(model: ZeroEGGS, precision: str):
+    """The context the style encoder runs in for generation at `precision`: bf16 autocast where the decoder's
+    precision is reduced anyway (bf16, int8), the model is on the CPU and the CPU has native bf16; else none."""
+    cpu = model.anim_input_mean.device.type == "cpu"
+    if precision != "fp32" and cpu and native_bf16():
+        return torch.autocast("cpu", dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
 @torch.inference_mode()
-def encode_examples(model: ZeroEGGS, anims: Sequence[np.ndarray], batch: int = 16) -> tuple[np.ndarray, np.ndarray]:
-    """Posterior (mu, logvar), each (N, D_e), of style example feature arrays (M_i, 15J+9), padded in batches."""
+def encode_examples(model: ZeroEGGS, anims: Sequence[np.ndarray], batch: int = 16,
+                    precision: str = "fp32") -> tuple[np.ndarray, np.ndarray]:
+    """Posterior (mu, logvar), each (N, D_e), of style example feature arrays (M_i, 15J+9), padded in batches;
+    `precision` is generation's (`style_autocast`: the encoder in bf16 where that is fast and asked for)."""
     mus, logvars = [], []
     for lo in range(0, len(anims), batch):
         group = anims[lo: lo + batch]
@@ -123,9 +142,10 @@ def encode_examples(model: ZeroEGGS, anims: Sequence[np.ndarray], batch: int = 1
         x = torch.zeros(len(group), int(lengths.max()), group[0].shape[1])
         for k, a in enumerate(group):
             x[k, : len(a)] = torch.as_tensor(np.array(a, dtype=np.float32))
-        mu, logvar = model.encode_style(x, lengths)
-        mus.append(mu.numpy())
-        logvars.append(logvar.numpy())
+        with style_autocast(model, precision):
+            mu, logvar = model.encode_style(x, lengths)
+        mus.append(mu.float().numpy())
+        logvars.append(logvar.float().numpy())
     return np.concatenate(mus).astype(np.float64), np.concatenate(logvars).astype(np.float64)
 
 
