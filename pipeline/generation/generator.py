@@ -36,6 +36,7 @@ from pipeline.generation.decoder import PRECISIONS, FusedDecoder
 from pipeline.io import staged_files
 from pipeline.numerics import PCA, fit_pca
 from pipeline.generation.foot_lock import find_legs, foot_lock, remove_root_drift
+from pipeline.model.gesture_latent import n_chunks
 from pipeline.generation.style import (LABELS_FILE, LabelTable, Posterior, StyleExample, blend,
                                        encode_examples, load_example, load_labels, read_motion,
                                        transition_schedule)
@@ -272,7 +273,7 @@ class Generator:
         if lat is None:
             return None
         scale = float(self.cfg.generate.get("latent_temperature", 1.0))
-        chunks = -(-n_frames // lat.chunk)
+        chunks = n_chunks(n_frames, lat.chunk)
         z = np.stack([np.random.default_rng((seed + k, LATENT_STREAM)).standard_normal((chunks, lat.dim))
                       for k in range(samples)]) * scale
         with torch.inference_mode():

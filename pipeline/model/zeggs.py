@@ -19,7 +19,7 @@ from pipeline.errors import UserError
 from pipeline.model.character import advance_root, rotate_yaw, safe_std, yaw_of
 from pipeline.model.folded import folded_unroll
 from pipeline.model.generator import GestureGenerator
-from pipeline.model.gesture_latent import GestureLatent
+from pipeline.model.gesture_latent import GestureLatent, n_chunks
 from pipeline.model.speech_encoder import SpeechEncoder
 from pipeline.model.style_encoder import StyleEncoder, sample_embedding
 from pipeline.motion import features
@@ -226,7 +226,7 @@ class ZeroEGGS(nn.Module):
             latent = sample_embedding(z_mu, z_logvar, 1.0, generator)
             extra = {"latent_mu": z_mu, "latent_logvar": z_logvar}
         elif latent is None:
-            latent = embedding.new_zeros(embedding.shape[0], -(-frames // lat.chunk), lat.dim)
+            latent = embedding.new_zeros(embedding.shape[0], n_chunks(frames, lat.chunk), lat.dim)
         return embedding[:, None] + lat.frames(latent, frames), extra
 
     def latent_track(self, latent: torch.Tensor, frames: int) -> torch.Tensor:
