@@ -277,7 +277,7 @@ class Generator:
         z = np.stack([np.random.default_rng((seed + k, LATENT_STREAM)).standard_normal((chunks, lat.dim))
                       for k in range(samples)]) * scale
         with torch.inference_mode():
-            return self.model.latent_track(torch.as_tensor(z, dtype=torch.float32), n_frames).numpy()
+            return lat.frames(torch.as_tensor(z, dtype=torch.float32), n_frames).numpy()
 
     def run(self, speech: np.ndarray, style: np.ndarray, first_pose: np.ndarray,
             gaze_target: np.ndarray | None = None, offset: np.ndarray | None = None) -> list[dict[str, np.ndarray]]:

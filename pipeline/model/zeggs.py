@@ -229,12 +229,6 @@ class ZeroEGGS(nn.Module):
             latent = embedding.new_zeros(embedding.shape[0], n_chunks(frames, lat.chunk), lat.dim)
         return embedding[:, None] + lat.frames(latent, frames), extra
 
-    def latent_track(self, latent: torch.Tensor, frames: int) -> torch.Tensor:
-        """Chunk latents (B, K, dim) -> what they add to the style embedding per frame (B, frames, D_e)."""
-        if self.gesture_latent is None:
-            raise ValueError("this model has no gesture latent")
-        return self.gesture_latent.frames(latent, frames)
-
 
 def build_model(cfg: DictConfig | Mapping, n_joints: int | None = None, audio_dim: int | None = None,
                 dt: float | None = None) -> ZeroEGGS:

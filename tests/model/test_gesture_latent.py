@@ -80,7 +80,7 @@ def test_an_untrained_latent_is_the_paper_model_and_a_trained_one_moves_the_moti
         # a given z is the per-frame style input e + P interp(z), through the folded unroll or the plain loop
         z = torch.randn(2, n_chunks(30, 8), 3)
         given = lat(**inputs, temperature=0.0, latent=z)
-        style = given["embedding"][:, None] + lat.latent_track(z, 30)
+        style = given["embedding"][:, None] + lat.gesture_latent.frames(z, 30)
         speech = lat.encode_speech(inputs["audio"])
         plain_loop = lat.unroll(speech, style, inputs["first_pose"], inputs["root_pos"], inputs["root_rot"],
                                 inputs["gaze_target"])
