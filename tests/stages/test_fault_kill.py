@@ -160,7 +160,14 @@ def _check_killed_outputs(repo: Path, ref: Path, paths: list[str]) -> None:
             assert {"model", "optimizer", "iteration"} <= set(ckpt), rel
             continue
         if rel in TIMED:
-            assert json.loads(p.read_text()).keys() == json.loads(r.read_text()).keys(), rel
+            got, want = json.loads(p.read_text()), json.loads(r.read_text())
+            if got.get("finished") is False:
+                # a killed run's progress file (training.write_progress, written atomically at every logged row
+                # for `dvc metrics show`): whole, with the rows done so far, and replaced when the run finishes
+                assert got.keys() == {"variant", "iterations", "done", "loss", "finished"}, rel
+                assert got["variant"] == want["variant"] and 0 < got["done"] < got["iterations"], rel
+            else:
+                assert got.keys() == want.keys(), rel
             continue
         if p.is_dir():
             cmp = filecmp.dircmp(p, r)
