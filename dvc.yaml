@@ -278,6 +278,7 @@ stages:
         - pipeline/generation/checkpoint.py
         - pipeline/generation/decoder.py
         - pipeline/generation/generator.py
+        - pipeline/generation/options.py
         - pipeline/generation/sets.py
         - pipeline/generation/style.py
         - pipeline/io.py
@@ -341,6 +342,7 @@ stages:
       - pipeline/generation/checkpoint.py
       - pipeline/generation/decoder.py
       - pipeline/generation/generator.py
+      - pipeline/generation/options.py
       - pipeline/generation/sets.py
       - pipeline/generation/style.py
       - pipeline/io.py

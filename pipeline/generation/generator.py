@@ -35,6 +35,7 @@ from pipeline.generation.blend_in import blend_in
 from pipeline.generation.decoder import PRECISIONS, FusedDecoder
 from pipeline.io import staged_files
 from pipeline.numerics import PCA, fit_pca
+from pipeline.generation.options import check_options
 from pipeline.generation.foot_lock import find_legs, foot_lock, remove_root_drift
 from pipeline.model.gesture_latent import n_chunks
 from pipeline.generation.style import (LABELS_FILE, LabelTable, Posterior, StyleExample, blend,
@@ -69,7 +70,9 @@ class Result:
 def generate_options(overrides: Sequence[str] = (), preset: str = "default") -> DictConfig:
     """Generation options: conf/generate/<preset>.yaml composed with Hydra overrides (`seed=2`, `+x=1`)."""
     # conf/generate/ as the search path: its files are then primary configs, their keys at the top
-    return compose(overrides, config_name=preset, config_dir=CONF_DIR / "generate")
+    options = compose(overrides, config_name=preset, config_dir=CONF_DIR / "generate")
+    check_options(options)
+    return options
 
 
 def _as_list(value: Any) -> list:
@@ -100,6 +103,7 @@ class Generator:
             options = generate_options()
         # unresolved: the options of the generate stage (`stage`) refer to `data`, which a command has not
         g = OmegaConf.create(OmegaConf.to_container(options) if isinstance(options, DictConfig) else dict(options))
+        check_options(g)
         loaded = load_checkpoint(checkpoint if checkpoint is not None else g.checkpoint, g.device)
         self.cfg = OmegaConf.create({"generate": g, "audio": loaded.audio, "features": loaded.features})
         self.checkpoint = loaded.path
@@ -109,8 +113,6 @@ class Generator:
         if precision not in PRECISIONS:
             raise UserError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
         loop, streams = g.get("loop_threads"), g.get("streams")
-        if streams is not None and (isinstance(streams, bool) or not isinstance(streams, int) or streams < 1):
-            raise UserError(f"generate.streams must be an integer >= 1 or null (torch's threads), got {streams!r}")
         self.decoder = FusedDecoder(self.model, precision, int(g.chunk_frames), None if loop is None else int(loop),
                                     streams)
         self._labels: LabelTable | None = None

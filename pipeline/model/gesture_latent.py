@@ -17,6 +17,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pipeline.errors import UserError
+
 
 def n_chunks(frames: int, chunk: int) -> int:
     """Chunks covering `frames` frames (the last one may be partial)."""
@@ -42,7 +44,8 @@ class GestureLatent(nn.Module):
     def __init__(self, pose_dim: int, style_dim: int, dim: int, chunk: int, hidden: int) -> None:
         super().__init__()
         if dim < 1 or chunk < 1 or hidden < 1:
-            raise ValueError(f"gesture latent needs dim, chunk and hidden >= 1, got {dim}, {chunk}, {hidden}")
+            raise UserError(f"model.gesture_latent needs dim, chunk and hidden >= 1 (dim 0: no latent), got {dim}, "
+                            f"{chunk}, {hidden}")
         self.dim, self.chunk = dim, chunk
         self.frame = nn.Linear(pose_dim, hidden)
         self.head = nn.Linear(hidden, 2 * dim)

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from pipeline.config import compose
+from pipeline.errors import UserError
 from pipeline.model.gesture_latent import GestureLatent, interpolation_matrix, n_chunks
 from pipeline.model.training import train
 from pipeline.model.zeggs import build_model
@@ -85,6 +86,12 @@ def test_an_untrained_latent_is_the_paper_model_and_a_trained_one_moves_the_moti
         plain_loop = lat.unroll(speech, style, inputs["first_pose"], inputs["root_pos"], inputs["root_rot"],
                                 inputs["gaze_target"])
         torch.testing.assert_close(given["pose"], plain_loop["pose"], rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("bad", [{"dim": -1}, {"chunk": 0}, {"hidden": -4}])
+def test_a_latent_size_below_one_is_a_user_error_naming_the_key(bad):
+    with pytest.raises(UserError, match="model.gesture_latent needs dim, chunk and hidden >= 1"):
+        build_model({**SMALL, "gesture_latent": {**LATENT, **bad}})
 
 
 def test_gradients_reach_the_posterior_once_the_projection_is_nonzero():
