@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from pipeline.errors import UserError, reason
 from pipeline.generation.generator import Generator
+from pipeline.generation.options import number_problem
 from pipeline.io import staged_files
 from pipeline.limits import check_file
 
@@ -111,10 +112,10 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
             weights = [float(w) for w in cell("weights").replace(";", " ").split()] if cell("weights") else None
         except (ValueError, OverflowError) as err:  # OverflowError: seed "inf"
             raise where(f"bad number ({err})") from None
-        if temperature is not None and not (math.isfinite(temperature) and temperature >= 0):
-            raise where(f"temperature must be a finite number >= 0, got {cell('temperature')!r}")
-        if seed is not None and not 0 <= seed < 2**32:  # numpy's and torch's seed range
-            raise where(f"seed must be an integer in 0..{2**32 - 1}, got {cell('seed')!r}")
+        for key, value in (("temperature", temperature), ("seed", seed), ("samples", samples)):
+            problem = None if value is None else number_problem(key, value, cell(key))
+            if problem:
+                raise where(problem)
         if weights is not None and not all(math.isfinite(w) for w in weights):
             raise where(f"weights must be finite numbers, got {cell('weights')!r}")
         styles = [s.strip() for s in cell("style").split(";") if s.strip()]

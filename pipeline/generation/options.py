@@ -1,5 +1,6 @@
-"""The generation options' numbers (conf/generate/default.yaml), checked once where the options are made, so that
-`temperature=abc` or `seed=1.5` is one line naming the key instead of a traceback, or a silent truncation, later."""
+"""The generation options' numbers (conf/generate/default.yaml), checked where the options are composed
+(`generate_options`) and where a Generator takes them (the Python API, the stages), so that `temperature=abc` or
+`seed=1.5` is one line naming the key instead of a traceback, or a silent truncation, later."""
 from __future__ import annotations
 
 import math
@@ -51,27 +52,32 @@ def _lookup(tree: Mapping[str, Any], key: str) -> Any:
     return node
 
 
-def _bad(key: str, kind: type, lowest: float | None, highest: float | None, nullable: bool, value: Any) -> str:
+def number_problem(key: str, value: Any, written: str | None = None) -> str | None:
+    """What is wrong with `value` for the numeric option `key` (a key of NUMBERS), or None when it is fine.
+
+    `written`: the text the value was read from, quoted in the message instead of the value."""
+    kind, lowest, highest, nullable = NUMBERS[key]
+    if value is None and nullable:
+        return None
+    # bool is an int to Python; a float with an integer value (2.0) is still not an integer option
+    ok = not isinstance(value, bool) and isinstance(value, (int, float) if kind is float else int)
+    if ok and kind is float:
+        ok = math.isfinite(value)
+    if ok and (lowest is None or value >= lowest) and (highest is None or value <= highest):
+        return None
     what = "an integer" if kind is int else "a finite number"
     if lowest is not None and highest is not None:
         what += f" in {lowest}..{highest}"
     elif lowest is not None:
         what += f" >= {lowest}"
-    return f"generate.{key} must be {what}{' or null' if nullable else ''}, got {value!r}"
+    return f"{key} must be {what}{' or null' if nullable else ''}, got {value if written is None else written!r}"
 
 
 def check_options(options: DictConfig | Mapping[str, Any]) -> None:
     """Raise a one-line UserError for the first numeric generation option of the wrong kind or out of range."""
     tree = OmegaConf.to_container(options, resolve=False) if isinstance(options, DictConfig) else options
-    for key, (kind, lowest, highest, nullable) in NUMBERS.items():
+    for key in NUMBERS:
         value = _lookup(tree, key)
-        if value is _MISSING or (value is None and nullable):
-            continue
-        # bool is an int to Python; a float with an integer value (2.0) is still not an integer option
-        ok = not isinstance(value, bool) and isinstance(value, (int, float) if kind is float else int)
-        if ok and kind is float:
-            ok = math.isfinite(value)
-        if ok:
-            ok = (lowest is None or value >= lowest) and (highest is None or value <= highest)
-        if not ok:
-            raise UserError(_bad(key, kind, lowest, highest, nullable, value))
+        problem = None if value is _MISSING else number_problem(key, value)
+        if problem:
+            raise UserError(f"generate.{problem}")

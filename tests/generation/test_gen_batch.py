@@ -96,11 +96,22 @@ def test_batch_with_a_bad_row_writes_nothing(ws, tmp_path, capsys) -> None:
     (["data,talk.wav,happy.bvh,A,1,1,TRUE,,,TRUE", "data,talk.wav,happy.bvh,A,1,2,TRUE,,,TRUE"], "same output"),
     (["data,talk.wav,happy.bvh,A,hot,1,TRUE,,,TRUE"], "row 1: bad number"),
     (["data,,happy.bvh,A,1,1,TRUE,,,TRUE"], "row 1: empty audio"),
+    # the rule of the generate options (pipeline/generation/options.py), quoting the cell as written
+    (["data,talk.wav,happy.bvh,A,-0.5,1,TRUE,,,TRUE"], r"row 1: temperature must be a finite number >= 0, got '-0.5'"),
+    (["data,talk.wav,happy.bvh,A,1,4294967296,TRUE,,,TRUE"],
+     r"row 1: seed must be an integer in 0\.\.4294967295, got '4294967296'"),
     (["data,talk.wav,happy.bvh,A,1,1,TRUE,,,MAYBE"], "generate must be TRUE or FALSE"),
 ])
 def test_bad_csv_rows(tmp_path, rows, match) -> None:
     with pytest.raises(UserError, match=match):
         parse_jobs(_write_csv(tmp_path / "jobs.csv", rows))
+
+
+def test_a_samples_column_below_one_names_the_row(tmp_path) -> None:
+    path = tmp_path / "jobs.csv"
+    path.write_text(f"{COLUMNS},samples\ndata,talk.wav,happy.bvh,A,1,1,TRUE,,,TRUE,0\n")
+    with pytest.raises(UserError, match=r"row 1: samples must be an integer >= 1, got '0'"):
+        parse_jobs(path)
 
 
 def test_csv_without_required_columns(tmp_path) -> None:
