@@ -1,4 +1,5 @@
-"""Forward kinematics over a joint hierarchy in numpy (the differentiable torch version: `kinematics_torch`).
+"""Forward kinematics over a joint hierarchy in numpy (training's differentiable FK, on rotation matrices, is
+`pipeline.model.losses.CharacterState`).
 
 No torch import here: the features and synthesize stages (and their worker processes) need only numpy.
 """

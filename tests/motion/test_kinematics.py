@@ -2,13 +2,11 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from pipeline.motion import rotations as R
 from pipeline.motion.kinematics import fk, fk_joints
-from pipeline.motion.kinematics_torch import fk_torch
 from pipeline.motion.mirror import mirror
 from pipeline.motion.skeleton import Skeleton, mirror_indices
 
@@ -39,23 +37,6 @@ def test_fk_matches_matrix_reference(seed: int) -> None:
     quats, pos = random_pose(np.random.default_rng(seed), 3)
     _, gp = fk(quats, pos, PARENTS)
     np.testing.assert_allclose(gp, fk_matrices(quats, pos, PARENTS), atol=1e-9)
-
-
-@settings(deadline=None)
-@given(st.integers(0, 2**32 - 1))
-def test_fk_torch_matches_numpy(seed: int) -> None:
-    quats, pos = random_pose(np.random.default_rng(seed), 4)
-    gq, gp = fk(quats, pos, PARENTS)
-    tq, tp = fk_torch(torch.tensor(quats), torch.tensor(pos), PARENTS)
-    np.testing.assert_allclose(tp.numpy(), gp, atol=1e-9)
-    np.testing.assert_allclose(tq.numpy(), gq, atol=1e-12)
-
-
-def test_fk_torch_gradients_flow() -> None:
-    quats, pos = random_pose(np.random.default_rng(0), 2)
-    tq = torch.tensor(quats, requires_grad=True)
-    tp = torch.tensor(pos, requires_grad=True)
-    assert torch.autograd.gradcheck(lambda q, p: fk_torch(q, p, PARENTS)[1], (tq, tp))
 
 
 def test_mirror_indices_conventions() -> None:
