@@ -154,6 +154,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/config_numbers.py
       - pipeline/data/__init__.py
       - pipeline/data/speech_aug.py
       - pipeline/data/splits.py
@@ -272,6 +273,7 @@ stages:
         - pipeline/audio.py
         - pipeline/cli.py
         - pipeline/config.py
+        - pipeline/config_numbers.py
         - pipeline/errors.py
         - pipeline/generation/__init__.py
         - pipeline/generation/blend_in.py
@@ -327,6 +329,7 @@ stages:
       - pipeline/audio.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/config_numbers.py
       - pipeline/errors.py
       - pipeline/evaluation/__init__.py
       - pipeline/evaluation/context.py

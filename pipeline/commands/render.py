@@ -12,16 +12,23 @@ from typing import Sequence
 
 from pipeline.cli import entry_point
 from pipeline.config import CONF_DIR, compose, plain
+from pipeline.config_numbers import Spec, check_numbers
 from pipeline.errors import UserError
 from pipeline.render import render
 
 log = logging.getLogger(__name__)
+
+# conf/render/default.yaml's numbers: key -> (kind, lowest, highest, null allowed), pipeline.config_numbers
+NUMBERS: dict[str, Spec] = {"fps": (float, 1, None, False), "seconds": (float, 0, None, True),
+                            "height": (int, 16, None, False), "gif_fps": (float, 1, None, False),
+                            "gif_width": (int, 16, None, False), "gif_seconds": (float, 0, None, True)}
 
 
 @entry_point
 def main(argv: Sequence[str] | None = None) -> None:
     """Render the clips of `clips=` to `out=`."""
     c = plain(compose(sys.argv[1:] if argv is None else argv, config_name="default", config_dir=CONF_DIR / "render"))
+    check_numbers(c, NUMBERS, "render")
     clips = c["clips"] if isinstance(c["clips"], list) else [c["clips"]] if c["clips"] else []
     if not clips or not c["out"]:
         raise UserError("give the clips and the video: clips=[a.bvh,b.bvh] out=video.mp4")

@@ -21,7 +21,8 @@ from tqdm import tqdm
 
 from pipeline.errors import UserError, reason
 from pipeline.generation.generator import Generator
-from pipeline.generation.options import number_problem
+from pipeline.config_numbers import number_problem
+from pipeline.generation.options import NUMBERS
 from pipeline.io import staged_files
 from pipeline.limits import check_file
 
@@ -113,7 +114,7 @@ def parse_jobs(csv_path: str | Path) -> list[Job]:
         except (ValueError, OverflowError) as err:  # OverflowError: seed "inf"
             raise where(f"bad number ({err})") from None
         for key, value in (("temperature", temperature), ("seed", seed), ("samples", samples)):
-            problem = None if value is None else number_problem(key, value, cell(key))
+            problem = None if value is None else number_problem(key, value, NUMBERS[key], cell(key))
             if problem:
                 raise where(problem)
         if weights is not None and not all(math.isfinite(w) for w in weights):

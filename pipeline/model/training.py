@@ -28,6 +28,7 @@ import torch.distributed as dist
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
+from pipeline.config_numbers import SEED_MAX, Spec, check_numbers
 from pipeline.data.splits import takes_table
 from pipeline.data.windows import Batch, FeatureStore, WindowSampler, load_features, select_clips
 from pipeline.errors import UserError
@@ -284,10 +285,38 @@ def _plain(cfg: DictConfig | Mapping) -> dict[str, Any]:
     return OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
 
 
+# The numbers of conf/train/*.yaml: dotted key -> (kind, lowest, highest, null allowed), pipeline.config_numbers.
+# Checked before the features are read, so `train.iters=abc` is one line, not a traceback minutes in.
+NUMBERS: dict[str, Spec] = {
+    "iters": (int, 0, None, False), "batch_size": (int, 1, None, False), "window": (int, 2, None, False),
+    "style_min": (int, 2, None, False), "style_max": (int, 2, None, False), "speed_aug": (float, 0, 0.99, False),
+    "other_start_prob": (float, 0, 1, False), "temperature": (float, 0, None, False),
+    "optimizer.lr": (float, 0, None, False), "optimizer.eps": (float, 0, None, False),
+    "lr_decay": (float, 0, 1, False), "lr_decay_every": (int, 1, None, False),
+    "loss.divisor": (float, 1e-12, None, False), "loss.std_match": (float, 0, None, False),
+    "loss.energy_match": (float, 0, None, False), "loss.energy_floor": (float, 0, None, False),
+    "loss.foot_contact": (float, 0, None, False), "loss.contact_height": (float, 0, None, False),
+    "loss.contact_vspeed": (float, 0, None, False), "loss.latent_kl": (float, 0, None, False),
+    "kl.max_weight": (float, 0, None, False), "kl.center": (float, None, None, False),
+    "kl.growth": (float, None, None, False), "threads": (int, 0, None, False),
+    "eval.batches": (int, 0, None, False), "eval.batch_size": (int, 1, None, False),
+    "eval.seed": (int, 0, SEED_MAX, False), "log_every": (int, 1, None, False),
+    "checkpoint_every": (int, 1, None, False), "prefetch": (int, 0, None, False), "jobs": (int, 1, None, False),
+}
+
+
+def check_train_numbers(tcfg: DictConfig | Mapping) -> None:
+    """One-line UserError for the first number of the train config (NUMBERS, the loss weights) that is wrong."""
+    check_numbers(tcfg, NUMBERS, "train")
+    weights = _plain(tcfg["loss"]["weights"])
+    check_numbers(weights, {k: (float, 0, None, False) for k in weights}, "train.loss.weights")
+
+
 def train(cfg: DictConfig | Mapping, variant: str, out_dir: str | Path | None = None) -> dict[str, Any]:
     """Train one variant; returns the metrics written to metrics.json."""
     cfg = _plain(cfg)
     tcfg = cfg["train"]
+    check_train_numbers(tcfg)
     if variant not in tcfg["variants"]:
         raise UserError(f"unknown variant {variant!r}; configured: {', '.join(tcfg['variants'])}")
     out = Path(out_dir) if out_dir is not None else Path(tcfg["out_dir"]) / variant

@@ -23,7 +23,7 @@ import torch.distributed as dist
 from pipeline.cli import entry_point
 from pipeline.config import stage_config, take_args
 from pipeline.errors import UserError
-from pipeline.model.training import BAR_ENV, train
+from pipeline.model.training import BAR_ENV, check_train_numbers, train
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +73,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Train the variants of `variant=` (`pipeline.model.training`)."""
     own, overrides = take_args(sys.argv[1:] if argv is None else argv, ["variant"])
     cfg = stage_config(overrides, PARAMS)
+    check_train_numbers(cfg.train)
     variant = own.get("variant")
     if variant is None:
         raise UserError("give the variant to train: variant=all or variant=no_oration")
