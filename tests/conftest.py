@@ -25,10 +25,11 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# pytest-xdist (>= 3.5) hands `--dist loadfile` work out by file, most tests first, so the whole-pipeline files
-# (one to four tests each) go out late; this hook orders them first only among files with as many tests.
-# Handing them out before everything else (`--no-loadscope-reorder`) gained nothing: `.ci/run` took 1605 s
-# that way and 1553 s in this order, both beside the same niced run. Matched by file name, wherever it lives.
+# The whole-pipeline files go out first (pyproject.toml sets `--no-loadscope-reorder`: pytest-xdist >= 3.5
+# would otherwise hand `--dist loadfile` work out most tests first, and these files have one to four tests).
+# The default pipeline's `dvc repro` (about 500 s in CI) then runs on one worker while the other takes the
+# rest; started last, it ran alone at the end and set the run's length (727 s of tests, README "Tests").
+# Matched by file name, wherever it lives.
 LONGEST_FIRST = ("test_pipeline_e2e.py", "test_realdata_e2e.py", "test_fault_kill.py")
 
 
