@@ -20,6 +20,8 @@ stages:
         - pipeline/__init__.py
         - pipeline/cli.py
         - pipeline/config.py
+        - pipeline/config_numbers.py
+        - pipeline/data/options.py
         - pipeline/data/__init__.py
         - pipeline/data/espeak.py
         - pipeline/data/espeak_engine.py
@@ -57,6 +59,8 @@ stages:
         - pipeline/__init__.py
         - pipeline/cli.py
         - pipeline/config.py
+        - pipeline/config_numbers.py
+        - pipeline/data/options.py
         - pipeline/data/__init__.py
         - pipeline/data/split_zip.py
         - pipeline/errors.py
@@ -80,6 +84,8 @@ stages:
       - pipeline/audio.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/config_numbers.py
+      - pipeline/data/options.py
       - pipeline/data/__init__.py
       - pipeline/data/ingest.py
       - pipeline/errors.py
@@ -112,6 +118,8 @@ stages:
       - pipeline/audio.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/config_numbers.py
+      - pipeline/data/options.py
       - pipeline/data/__init__.py
       - pipeline/data/featurize.py
       - pipeline/errors.py
@@ -154,6 +162,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/data/options.py
       - pipeline/config_numbers.py
       - pipeline/data/__init__.py
       - pipeline/data/speech_aug.py
@@ -223,6 +232,9 @@ stages:
         - pipeline/__init__.py
         - pipeline/cli.py
         - pipeline/config.py
+        - pipeline/data/__init__.py
+        - pipeline/config_numbers.py
+        - pipeline/data/options.py
         - pipeline/errors.py
         - pipeline/generation/__init__.py
         - pipeline/generation/checkpoint.py
@@ -273,6 +285,8 @@ stages:
         - pipeline/audio.py
         - pipeline/cli.py
         - pipeline/config.py
+        - pipeline/data/__init__.py
+        - pipeline/data/options.py
         - pipeline/config_numbers.py
         - pipeline/errors.py
         - pipeline/generation/__init__.py
@@ -329,6 +343,8 @@ stages:
       - pipeline/audio.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/data/__init__.py
+      - pipeline/data/options.py
       - pipeline/config_numbers.py
       - pipeline/errors.py
       - pipeline/evaluation/__init__.py
@@ -336,6 +352,7 @@ stages:
       - pipeline/evaluation/data.py
       - pipeline/evaluation/figures.py
       - pipeline/evaluation/model_figures.py
+      - pipeline/evaluation/options.py
       - pipeline/evaluation/real_speech.py
       - pipeline/evaluation/scores.py
       - pipeline/evaluation/style_following.py
@@ -409,6 +426,9 @@ stages:
       - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/data/__init__.py
+      - pipeline/config_numbers.py
+      - pipeline/data/options.py
       - pipeline/errors.py
       - pipeline/io.py
       - pipeline/stages/__init__.py
@@ -439,6 +459,9 @@ stages:
       - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/data/__init__.py
+      - pipeline/config_numbers.py
+      - pipeline/data/options.py
       - pipeline/errors.py
       - pipeline/io.py
       - pipeline/stages/__init__.py

@@ -25,6 +25,7 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from pipeline.data.options import check_data_numbers
 from pipeline.errors import UserError, reason
 from pipeline.io import atomic_path, protect, raw_data_folders
 from pipeline.limits import check_file, check_override, install
@@ -157,12 +158,14 @@ def full_config(argv: Sequence[str] = (), params_file: str | Path | None = None)
 def stage_config(argv: Sequence[str], keys: Sequence[str], params_file: str | Path | None = None) -> DictConfig:
     """A DVC stage's parameters: `keys` of params.yaml (its dvc.yaml `params`) with `argv` applied.
 
-    From here on the process's writes refuse the user's data folders (pipeline.io.protect).
+    From here on the process's writes refuse the user's data folders (pipeline.io.protect). The numbers of the
+    data groups among `keys` are checked first (`pipeline.data.options`): a bad one is a one-line UserError.
     """
     cfg = full_config(argv, params_file)
     values = OmegaConf.to_container(cfg, resolve=True)
     protect(raw_data_folders(values))  # type: ignore[arg-type]
     install(values.get("limits"))  # type: ignore[union-attr]  # the readers' size bounds of this run
+    check_data_numbers(values, keys)  # type: ignore[arg-type]  # before the stage reads anything
     return select(cfg, keys)
 
 

@@ -43,6 +43,7 @@ from pipeline.evaluation import style_following as SF
 from pipeline.evaluation.context import Context
 from pipeline.evaluation.data import (Motion, check_first_pose, generated_motion, read_output_manifest, style_example)
 from pipeline.evaluation.model_figures import model_figures as default_model_figures
+from pipeline.evaluation.options import check_evaluate_numbers
 from pipeline.generation.generator import Generator
 from pipeline.io import atomic_dir, atomic_path
 from pipeline.render import render as render_clips
@@ -344,6 +345,7 @@ def previews(ctx: Context, name: str, extra: Mapping[str, Any], out_dir: Path, c
 def run(cfg: Mapping[str, Any], render: Callable[..., Path] | None = None,
         model_figures: Callable[[Context, Path, Path], None] | None = None) -> dict[str, Any]:
     """Compute everything and write it under paths.reports; returns the metrics."""
+    check_evaluate_numbers(cfg["evaluate"])  # before anything is read
     ctx = Context(cfg)
     reports = Path(cfg["paths"]["reports"])
     dpi = int(ctx.ecfg["figures"]["dpi"])
