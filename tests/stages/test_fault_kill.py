@@ -176,7 +176,8 @@ def _check_killed_outputs(repo: Path, ref: Path, paths: list[str]) -> None:
             assert filecmp.cmp(p, r, shallow=False), f"partial or different file {rel}"
 
 
-# heavy: two runs of an 11-stage pipeline (4.5 min alone, 7 in CI beside the rest), outside CI's `-m "not heavy"` (README, "Tests")
+# heavy: two runs of an 11-stage pipeline (4.5 min alone, 7 in CI beside the rest), so outside CI's
+# `-m "not heavy"` (README, "Run the tests")
 @pytest.mark.heavy
 def test_every_stage_killed_at_a_random_moment_recovers_to_identical_outputs(reference, tmp_path):
     ref, durations = reference
