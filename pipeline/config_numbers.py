@@ -13,14 +13,15 @@ from pipeline.errors import UserError
 # where a value stops meaning anything (a negative sample count), not taste.
 Spec = tuple[type, "float | None", "float | None", bool]
 SEED_MAX = 2**32 - 1  # numpy's and torch's seed range
-_MISSING = object()
+MISSING = object()  # what `lookup` returns for an absent key
 
 
-def _lookup(tree: Mapping[str, Any], key: str) -> Any:
+def lookup(tree: Mapping[str, Any], key: str) -> Any:
+    """The value at the dotted `key` of a nested mapping, or MISSING."""
     node: Any = tree
     for part in key.split("."):
         if not isinstance(node, Mapping) or part not in node:
-            return _MISSING
+            return MISSING
         node = node[part]
     return node
 
@@ -51,7 +52,7 @@ def check_numbers(options: DictConfig | Mapping[str, Any], table: Mapping[str, S
     keys absent from `options` (configs written before the key existed) are left alone."""
     tree = OmegaConf.to_container(options, resolve=False) if isinstance(options, DictConfig) else options
     for key, spec in table.items():
-        value = _lookup(tree, key)
-        problem = None if value is _MISSING else number_problem(key, value, spec)
+        value = lookup(tree, key)
+        problem = None if value is MISSING else number_problem(key, value, spec)
         if problem:
             raise UserError(f"{prefix}.{problem}")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
-from pipeline.config_numbers import SEED_MAX, Spec, number_problem
+from pipeline.config_numbers import MISSING, SEED_MAX, Spec, lookup, number_problem
 from pipeline.errors import UserError
 
 NUMBERS: dict[str, Spec] = {
@@ -42,15 +42,6 @@ def _under(key: str, selected: Sequence[str]) -> bool:
     return any(key == s or key.startswith(s + ".") for s in selected)
 
 
-def _get(tree: Mapping[str, Any], key: str) -> tuple[bool, Any]:
-    node: Any = tree
-    for part in key.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            return False, None
-        node = node[part]
-    return True, node
-
-
 def check_data_numbers(values: Mapping[str, Any], selected: Sequence[str]) -> None:
     """One-line UserError for the first number of NUMBERS under the `selected` keys of the resolved config
     `values` that breaks its spec (a list key: its first bad element), or for an inconsistent audio setting."""
@@ -58,8 +49,8 @@ def check_data_numbers(values: Mapping[str, Any], selected: Sequence[str]) -> No
         name = key.removesuffix("[]")
         if not _under(name, selected):
             continue
-        present, value = _get(values, name)
-        if not present:
+        value = lookup(values, name)
+        if value is MISSING:
             continue
         if key.endswith("[]"):
             if not isinstance(value, (list, tuple)):
@@ -72,7 +63,7 @@ def check_data_numbers(values: Mapping[str, Any], selected: Sequence[str]) -> No
         for problem in problems:
             if problem:
                 raise UserError(problem)
-    if _under("audio.fmax", selected) and _get(values, "audio")[0]:
+    if _under("audio.fmax", selected) and "audio" in values:
         audio = values["audio"]
         if audio["fmin"] >= audio["fmax"]:
             raise UserError(f"audio.fmin ({audio['fmin']}) must be below audio.fmax ({audio['fmax']})")
