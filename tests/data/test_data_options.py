@@ -12,6 +12,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from pipeline.config import compose
+from pipeline.config_numbers import MISSING, lookup
 from pipeline.data.options import NUMBERS, RANGES, check_data_numbers
 from pipeline.errors import UserError
 
@@ -32,10 +33,8 @@ def test_every_shipped_preset_passes(overrides) -> None:
 def test_every_table_key_exists() -> None:
     values = _values()
     for key in NUMBERS:
-        node = values
-        for part in key.removesuffix("[]").split("."):
-            assert isinstance(node, dict) and part in node, key
-            node = node[part]
+        node = lookup(values, key.removesuffix("[]"))
+        assert node is not MISSING, key
         assert isinstance(node, list) == key.endswith("[]"), key
     assert all(f"{r}[]" in NUMBERS for r in RANGES)
 

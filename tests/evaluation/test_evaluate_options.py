@@ -11,6 +11,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from pipeline.config import compose
+from pipeline.config_numbers import MISSING, lookup
 from pipeline.errors import UserError
 from pipeline.evaluation.options import NUMBERS, check_evaluate_numbers
 
@@ -26,10 +27,7 @@ def test_every_shipped_preset_passes_and_has_every_key(overrides) -> None:
     ecfg = _ecfg(*overrides)
     check_evaluate_numbers(ecfg)
     for key in NUMBERS:
-        node = ecfg
-        for part in key.split("."):
-            assert part in node, key
-            node = node[part]
+        assert lookup(ecfg, key) is not MISSING, key
 
 
 @pytest.mark.parametrize("override,line", [
