@@ -16,7 +16,8 @@ import torch
 
 from pipeline.motion.features import BLOCKS
 from pipeline.motion.kinematics import depth_levels
-from pipeline.motion.torch_rotations import cross, quat_to_matrix, xy_to_matrix
+from pipeline.motion.quat_parts import cross_parts
+from pipeline.motion.torch_rotations import quat_to_matrix
 
 TERMS = ("root_pos", "root_rot", "root_vel", "root_vrt", "lpos", "lrot", "lvel", "lvrt", "cpos", "crot",
          "cvel", "cvrt", "ldvl", "ldvt", "cdvl", "cdvt", "gaze")
@@ -50,14 +51,35 @@ def _mv(m: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return (m @ v[..., None])[..., 0]
 
 
+def _unit(v: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+    """A vector given as its 3 component tensors, scaled to unit length."""
+    n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().clamp_min(1e-8)
+    return v[0] / n, v[1] / n, v[2] / n
+
+
+def _apply(cols: Sequence[torch.Tensor], v: Sequence[torch.Tensor]) -> torch.Tensor:
+    """A matrix given as its 3 columns (n, 3, B, T) (or (1, 3, B, T)) times a vector given as its 3 components
+    (n, B, T): (n, 3, B, T)."""
+    return cols[0] * v[0][:, None] + cols[1] * v[1][:, None] + cols[2] * v[2][:, None]
+
+
+def _stack_cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """a x b of (n, 3, B, T) vectors (component axis 1)."""
+    return torch.stack(cross_parts(a.unbind(1), b.unbind(1)), dim=1)
+
+
 class CharacterState:
     """World-space quantities of a pose-state sequence, derived the same way for prediction and target.
 
-    Forward kinematics runs on rotation matrices, one hierarchy level at a time: each level's parent
-    rotations multiply the local rotations and the local position, velocity and angular velocity in one
-    batched (3 x 3) @ (3 x 6) product. The loss needs matrices anyway (`crot`), so no quaternion is formed.
-    The joint axis of every per-joint attribute is in level order (`order`: roots first, then depth 1, ...):
-    each term is a mean over joints, so prediction and target only need the same order.
+    Forward kinematics runs on rotation matrices, one hierarchy level at a time (the loss needs matrices
+    anyway, `crot`, so no quaternion is formed). Every per-joint tensor is joint-leading, (J, 3, B, T) with the
+    joints in level order (`order`: roots first, then depth 1, ...), and a matrix is the list of its 3 column
+    tensors: a level's parents are then a row gather, levels join by a copy of whole rows, and a product is
+    three multiply-adds over rows of B x T numbers. On the (B, T, J, 3, 3) layout the same arithmetic went
+    through cat, split and small-matrix bmm kernels that handle short trailing axes slowly: 66 against 50 ms
+    for forward and backward of a (16, 63)-frame batch on one core. Each term is a mean over joints, so
+    prediction and target only need the same order; `cpos`, `cmat`, `cvel` and `cvrt` give the
+    (B, T, J, 3[, 3]) view.
     """
 
     def __init__(self, pose: torch.Tensor, root_pos: torch.Tensor, root_rot: torch.Tensor,
@@ -69,6 +91,7 @@ class CharacterState:
         levels = depth_levels(parents)
         order = [k for level in levels for k in level]
         slot = {k: i for i, k in enumerate(order)}
+        sizes = [len(level) for level in levels]
         device = pose.device
         self.order = torch.tensor(order, device=device)
         self.root_pos, self.root_rot = root_pos, root_rot
@@ -78,50 +101,78 @@ class CharacterState:
         self.root_vel = _mv(prev, pose[..., layout.root_vel])
         self.root_vrt = _mv(prev, pose[..., layout.root_vrt])
 
-        # The per-joint blocks in level order, with one column gather (and one gradient scatter).
+        # Per joint in level order: local position (3), 2-axis rotation (6), velocity (3), angular velocity (3),
+        # gathered in one row gather of the (D, B, T) view (and one gradient scatter).
         cols = torch.arange(pose.shape[-1], device=device)
-        blocks = [cols[sl].reshape(j, -1).index_select(0, self.order).reshape(-1)
-                  for sl in (layout.lpos, layout.ltxy, layout.lvel, layout.lvrt)]
-        lpos, ltxy, lvel, lvrt = pose.index_select(-1, torch.cat(blocks)).split([3 * j, 6 * j, 3 * j, 3 * j], dim=-1)
-        self.ltxy = ltxy
-        lmat = xy_to_matrix(ltxy.reshape(b, t, j, 6))                                 # (B, T, J, 3, 3)
-        # columns: local rotation (3) | local position | velocity | angular velocity
-        local = torch.cat([lmat, torch.stack([x.reshape(b, t, j, 3) for x in (lpos, lvel, lvrt)], dim=-1)],
-                          dim=-1)                                                       # (B, T, J, 3, 6)
-        sizes = [len(level) for level in levels]
-        parts = local.split(sizes, dim=2)
+        rows = torch.cat([cols[sl].reshape(j, -1).index_select(0, self.order)
+                          for sl in (layout.lpos, layout.ltxy, layout.lvel, layout.lvrt)], dim=1).reshape(-1)
+        local = pose.permute(2, 0, 1).index_select(0, rows).reshape(j, 15, b, t)
+        self.ltxy = local[:, 3:9]                                                     # (J, 6, B, T)
+        c = local.unbind(1)
+        lpos, lvel, lvrt = c[0:3], c[9:12], c[12:15]
+        x = _unit(c[3:6])
+        z = _unit(cross_parts(x, c[6:9]))
+        lrot = [torch.stack(a, dim=1) for a in (x, cross_parts(z, x), z)]         # columns x, y, z axes
+
+        def per_level(tensors):
+            return list(zip(*(torch.split(a, sizes, dim=0) for a in tensors)))
+        lrot_l, vec_l = per_level(lrot), per_level(lpos + lvel + lvrt)
         # Roots: the Hips' local transform goes through the character root into world space.
         n0 = sizes[0]
-        top = self.root_mat[:, :, None] @ parts[0]
-        hips_pos = top[..., 3]
-        lpos0 = hips_pos + root_pos[:, :, None]
-        lvel0 = self.root_vel[:, :, None] + top[..., 4] + cross(self.root_vrt[:, :, None], hips_pos)
-        lvrt0 = self.root_vrt[:, :, None] + top[..., 5]
-        gmat, gpos, rotated = [top[..., :3]], [lpos0], []
+        root_cols = [m.permute(2, 0, 1)[None] for m in self.root_mat.unbind(-1)]  # 3 x (1, 3, B, T)
+        rvel, rvrt = self.root_vel.permute(2, 0, 1)[None], self.root_vrt.permute(2, 0, 1)[None]
+        hips_pos = _apply(root_cols, vec_l[0][0:3])
+        lpos0 = hips_pos + root_pos.permute(2, 0, 1)[None]
+        lvel0 = rvel + _apply(root_cols, vec_l[0][3:6]) + _stack_cross(rvrt.expand_as(hips_pos), hips_pos)
+        lvrt0 = rvrt + _apply(root_cols, vec_l[0][6:9])
+        gmat = [[_apply(root_cols, col.unbind(1)) for col in lrot_l[0]]]
+        gpos, rot_p, rot_v, rot_w = [lpos0], [], [], []
         for k in range(1, len(levels)):
             par = torch.tensor([slot[parents[i]] - sum(sizes[:k - 1]) for i in levels[k]], device=device)
-            pm = gmat[-1].index_select(2, par)
-            m = pm @ parts[k]
-            gmat.append(m[..., :3])
-            gpos.append(gpos[-1].index_select(2, par) + m[..., 3])
-            rotated.append(m[..., 3:])                        # R_parent (p, v, w)_local
-        self.cmat = torch.cat(gmat, dim=2)
-        self.cpos = torch.cat(gpos, dim=2)
-        rest = local[:, :, n0:, :, 3:]
-        self.lpos = torch.cat([lpos0, rest[..., 0]], dim=2)
-        self.lvel = torch.cat([lvel0, rest[..., 1]], dim=2)
-        self.lvrt = torch.cat([lvrt0, rest[..., 2]], dim=2)
+            pm = [col.index_select(0, par) for col in gmat[-1]]
+            vec = vec_l[k]
+            gmat.append([_apply(pm, col.unbind(1)) for col in lrot_l[k]])
+            rot_p.append(_apply(pm, vec[0:3]))                      # R_parent (p, v, w)_local
+            rot_v.append(_apply(pm, vec[3:6]))
+            rot_w.append(_apply(pm, vec[6:9]))
+            gpos.append(gpos[-1].index_select(0, par) + rot_p[-1])
+        self.jmat = [torch.cat([level[col] for level in gmat], dim=0) for col in range(3)]   # 3 x (J, 3, B, T)
+        self.jpos = torch.cat(gpos, dim=0)
+        rest = lambda comps: torch.stack([a[n0:] for a in comps], dim=1)  # noqa: E731
+        self.jlpos = torch.cat([lpos0, rest(lpos)], dim=0)
+        self.jlvel = torch.cat([lvel0, rest(lvel)], dim=0)
+        self.jlvrt = torch.cat([lvrt0, rest(lvrt)], dim=0)
 
         # Velocities through the chain: w_j = w_p + R_p w_local_j, v_j = v_p + R_p v_local_j + w_p x (R_p p_j).
         anc = ancestors.to(pose.dtype)[self.order][:, self.order]
-        if rotated:
-            rot = torch.cat(rotated, dim=2)                   # (B, T, J - n0, 3, 3): p, v, w columns
-            self.cvrt = torch.einsum("jk,btkc->btjc", anc, torch.cat([lvrt0, rot[..., 2]], dim=2))
+        chain = lambda v: (anc @ v.reshape(j, -1)).reshape(v.shape)  # noqa: E731 (sums along the chain)
+        if rot_p:
+            self.jvrt = chain(torch.cat([lvrt0] + rot_w, dim=0))
             parent_all = torch.tensor([slot[parents[i]] for i in order[n0:]], device=device)
-            step = rot[..., 1] + cross(self.cvrt.index_select(2, parent_all), rot[..., 0])
-            self.cvel = torch.einsum("jk,btkc->btjc", anc, torch.cat([lvel0, step], dim=2))
+            step = torch.cat(rot_v, dim=0) + _stack_cross(self.jvrt.index_select(0, parent_all), torch.cat(rot_p, 0))
+            self.jvel = chain(torch.cat([lvel0, step], dim=0))
         else:
-            self.cvrt, self.cvel = lvrt0, lvel0
+            self.jvrt, self.jvel = lvrt0, lvel0
+
+    @property
+    def cpos(self) -> torch.Tensor:
+        """Character-space joint positions (B, T, J, 3), a view."""
+        return self.jpos.permute(2, 3, 0, 1)
+
+    @property
+    def cmat(self) -> torch.Tensor:
+        """Character-space joint rotation matrices (B, T, J, 3, 3)."""
+        return torch.stack(self.jmat, dim=2).permute(3, 4, 0, 1, 2)
+
+    @property
+    def cvel(self) -> torch.Tensor:
+        """Character-space joint velocities (B, T, J, 3), a view."""
+        return self.jvel.permute(2, 3, 0, 1)
+
+    @property
+    def cvrt(self) -> torch.Tensor:
+        """Character-space joint angular velocities (B, T, J, 3), a view."""
+        return self.jvrt.permute(2, 3, 0, 1)
 
     def facing(self, target: torch.Tensor) -> torch.Tensor:
         """Unit direction to the world target point, in root space (B, T, 3)."""
@@ -135,8 +186,14 @@ def _l1(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def _l1_fd(d: torch.Tensor, dt: float) -> torch.Tensor:
-    """L1 between finite differences over time, from the difference d = a - b: |fd(a) - fd(b)| = |fd(d)|."""
-    return (d[:, 1:] - d[:, :-1]).abs().mean() / dt
+    """L1 between finite differences over time (the last axis), from the difference d = a - b:
+    |fd(a) - fd(b)| = |fd(d)|."""
+    return (d[..., 1:] - d[..., :-1]).abs().mean() / dt
+
+
+def _mean_of(parts: Sequence[torch.Tensor]) -> torch.Tensor:
+    """Mean over the elements of same-size tensors (a matrix's column tensors) as if stacked."""
+    return torch.stack(list(parts)).mean()
 
 
 def foot_contact(pred_cpos: torch.Tensor, target_cpos: torch.Tensor, feet: torch.Tensor, dt: float,
@@ -173,12 +230,14 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
     with torch.no_grad():  # the target needs no graph: its backward would be as costly as the prediction's
         tgt = {k: target[k].to(pred[k].dtype) for k in ("pose", "root_pos", "root_rot")}
         w = CharacterState(*args(tgt), layout, parents, ancestors, tgt["root_rot"][:, :-1])
-    d_lpos, d_ltxy, d_cpos, d_cmat = o.lpos - w.lpos, o.ltxy - w.ltxy, o.cpos - w.cpos, o.cmat - w.cmat
+    d_lpos, d_ltxy, d_cpos = o.jlpos - w.jlpos, o.ltxy - w.ltxy, o.jpos - w.jpos
+    d_cmat = [a - b for a, b in zip(o.jmat, w.jmat)]
     extra = {} if energy_floor is None else {"energy": energy_match(o.cpos, w.cpos, dt, energy_floor)}
     if feet is not None and len(feet):
         slot = {int(j): i for i, j in enumerate(o.order.tolist())}  # cpos is in level order
         slots = torch.tensor([slot[int(j)] for j in feet], device=o.cpos.device)
         extra["foot_contact"] = foot_contact(o.cpos, w.cpos, slots, dt, float(contact[0]), float(contact[1]))
+    # Joint-leading tensors (J, C, B, T): time is the last axis of the finite differences.
     return extra | {
         "root_pos": _l1(o.root_pos, w.root_pos),
         "root_rot": _l1(o.root_mat, w.root_mat),
@@ -186,16 +245,16 @@ def reconstruction_terms(pred: Mapping[str, torch.Tensor], target: Mapping[str, 
         "root_vrt": _l1(o.root_vrt, w.root_vrt),
         "lpos": d_lpos.abs().mean(),
         "lrot": d_ltxy.abs().mean(),
-        "lvel": _l1(o.lvel, w.lvel),
-        "lvrt": _l1(o.lvrt, w.lvrt),
+        "lvel": _l1(o.jlvel, w.jlvel),
+        "lvrt": _l1(o.jlvrt, w.jlvrt),
         "cpos": d_cpos.abs().mean(),
-        "crot": d_cmat.abs().mean(),
-        "cvel": _l1(o.cvel, w.cvel),
-        "cvrt": _l1(o.cvrt, w.cvrt),
+        "crot": _mean_of([d.abs().mean() for d in d_cmat]),
+        "cvel": _l1(o.jvel, w.jvel),
+        "cvrt": _l1(o.jvrt, w.jvrt),
         "ldvl": _l1_fd(d_lpos, dt),
         "ldvt": _l1_fd(d_ltxy, dt),
         "cdvl": _l1_fd(d_cpos, dt),
-        "cdvt": _l1_fd(d_cmat, dt),
+        "cdvt": _mean_of([_l1_fd(d, dt) for d in d_cmat]),
         "gaze": _l1(o.facing(gaze_target), w.facing(gaze_target)),
     }
 

@@ -60,6 +60,36 @@ def test_perfect_prediction_has_zero_loss_and_perturbation_is_penalised():
     assert torch.isfinite(pose.grad).all() and pose.grad.abs().sum() > 0
 
 
+def test_terms_are_the_plain_formulas_on_frame_major_views():
+    # The state is joint-leading (J, C, B, T) with matrices as column lists; each term must still be the mean
+    # (and the time difference) over frames of the (B, T, J, ...) quantities.
+    g = torch.Generator().manual_seed(3)
+    layout, dt = PoseLayout(6), 1 / 60
+
+    def take():
+        rot = torch.nn.functional.normalize(torch.randn(2, 9, 4, generator=g), dim=-1)
+        return {"pose": torch.randn(2, 9, layout.output_dim, generator=g),
+                "root_pos": torch.randn(2, 9, 3, generator=g), "root_rot": rot}
+    pred, target = take(), take()
+    gaze = torch.randn(2, 3, generator=g)
+    terms = reconstruction_terms(pred, target, gaze, layout, PARENTS, dt)
+    anc = ancestor_matrix(PARENTS)
+    o, w = (CharacterState(x["pose"][:, 1:], x["root_pos"][:, 1:], x["root_rot"][:, 1:], layout, PARENTS, anc,
+                           x["root_rot"][:, :-1]) for x in (pred, target))
+    frame_major = lambda x: x.permute(2, 3, 0, 1)  # noqa: E731  (J, C, B, T) -> (B, T, J, C)
+    fd = lambda d: (d[:, 1:] - d[:, :-1]).abs().mean() / dt  # noqa: E731
+    pairs = {"lpos": (frame_major(o.jlpos), frame_major(w.jlpos)), "lrot": (frame_major(o.ltxy), frame_major(w.ltxy)),
+             "cpos": (o.cpos, w.cpos), "crot": (o.cmat, w.cmat)}
+    for name, (a, b) in pairs.items():
+        assert math.isclose(terms[name].item(), (a - b).abs().mean().item(), rel_tol=1e-5), name
+    for name, key in (("ldvl", "lpos"), ("ldvt", "lrot"), ("cdvl", "cpos"), ("cdvt", "crot")):
+        a, b = pairs[key]
+        assert math.isclose(terms[name].item(), fd(a - b).item(), rel_tol=1e-5), name
+    assert math.isclose(terms["cvel"].item(), (o.cvel - w.cvel).abs().mean().item(), rel_tol=1e-5)
+    assert math.isclose(terms["cvrt"].item(), (o.cvrt - w.cvrt).abs().mean().item(), rel_tol=1e-5)
+    assert o.cmat.shape == (2, 8, 6, 3, 3) and o.cpos.shape == (2, 8, 6, 3)
+
+
 def test_kl_and_annealing():
     mu, logvar = torch.zeros(4, 8), torch.zeros(4, 8)
     assert kl_divergence(mu, logvar).item() == 0
