@@ -27,13 +27,15 @@ def positional_encoding(length: int, dim: int, device: torch.device | None = Non
 
 
 def conv_time(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
-              keep: torch.Tensor | None = None) -> torch.Tensor:
+              keep: torch.Tensor | None = None, dtype: torch.dtype | None = None) -> torch.Tensor:
     """nn.Conv1d (odd kernel, "same" zero padding) over the time axis of (B, M, C), as one matrix product.
 
     Every frame goes through all K taps at once, x (B M, C) @ (C, K O), and each output frame sums its
     neighbours' taps. Same maths as conv1d on the transposed input, without the two layout copies (the
     first conv's input is 1134 channels wide) and with the weight gradient as one product. `keep` (B, M, 1):
-    frames where it is 0 contribute nothing, as if zeroed before the convolution.
+    frames where it is 0 contribute nothing, as if zeroed before the convolution. `dtype`: that of the tap
+    sums (default: the taps' own, or that of their product with `keep`), so that a bf16 product under autocast
+    sums in fp32 with or without a `keep`.
     """
     out_ch, in_ch, k = weight.shape
     pad = k // 2
@@ -43,8 +45,10 @@ def conv_time(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
     if keep is not None:
         taps = taps * keep
     taps = taps.reshape(batch, frames, k, out_ch)
-    out = taps[:, :, pad] if bias is None else taps[:, :, pad] + bias.to(taps.dtype)
-    out = out.clone() if bias is None else out
+    dtype = dtype or taps.dtype
+    # the other taps are added into `out` in its dtype (an exact widening), not copied to it first
+    out = taps[:, :, pad].to(dtype) if bias is None else taps[:, :, pad].to(dtype) + bias.to(dtype)
+    out = out.clone() if bias is None and out.dtype == taps.dtype else out
     for j in range(k):  # output frame t adds tap j of input frame t + j - pad (none beyond the ends)
         s = j - pad
         if 0 < s < frames:
@@ -101,9 +105,9 @@ class StyleEncoder(nn.Module):
             nn.init.zeros_(self.linear_skip.weight)
 
     @staticmethod
-    def _conv(conv: nn.Conv1d, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+    def _conv(conv: nn.Conv1d, x: torch.Tensor, keep: torch.Tensor | None, dtype: torch.dtype) -> torch.Tensor:
         """Conv1d over time on (B, M, C) with padded frames zeroed first (they then act as the zero padding)."""
-        return conv_time(x, conv.weight, conv.bias, keep)
+        return conv_time(x, conv.weight, conv.bias, keep, dtype)
 
     def _self_attention(self, x: torch.Tensor, pad_mask: torch.Tensor | None) -> torch.Tensor:
         """Multi-head self-attention with nn.MultiheadAttention's parameters, through the fused SDPA kernel.
@@ -125,21 +129,28 @@ class StyleEncoder(nn.Module):
         if lengths is None:
             lengths = torch.full((batch,), frames, dtype=torch.long, device=anim.device)
         pad_mask = lengths_to_padding_mask(lengths, frames)
-        keep = (~pad_mask)[..., None].to(anim.dtype)
-
-        x = self.conv_dropout(self.norm1(F.relu(self._conv(self.conv1, anim, keep))))
-        x = self.conv_dropout(self.norm2(F.relu(self._conv(self.conv2, x, keep))))
-        x = (x + positional_encoding(frames, x.shape[-1], x.device, x.dtype)) * keep
-
-        # torch.export (ONNX, pipeline.commands.export_onnx) cannot branch on data: it always keeps the mask
+        # torch.export (ONNX, pipeline.commands.export_onnx) cannot branch on data: it always keeps the mask.
+        # Without padding (training draws one example length per batch; generation of equal-length examples)
+        # every keep factor would be 1: skipping those products gives the same bits, without a pass over
+        # (B, M, 3 x 512) taps per convolution (a fifth of encoding 64 examples of 600 frames).
         masked = torch.compiler.is_exporting() or bool(pad_mask.any())
+        keep = (~pad_mask)[..., None].to(anim.dtype) if masked else None
+        dtype = anim.dtype  # keep's: the products with it set the dtypes downstream
+
+        def kept(t: torch.Tensor) -> torch.Tensor:  # t * keep, or t in the dtype that product would have
+            return t.to(torch.promote_types(t.dtype, dtype)) if keep is None else t * keep
+
+        x = self.conv_dropout(self.norm1(F.relu(self._conv(self.conv1, anim, keep, dtype))))
+        x = self.conv_dropout(self.norm2(F.relu(self._conv(self.conv2, x, keep, dtype))))
+        x = kept(x + positional_encoding(frames, x.shape[-1], x.device, x.dtype))
+
         attn = self._self_attention(x, pad_mask if masked else None)
-        x = self.attn_norm(self.attn_dropout(attn) + x) * keep
-        ff = self._conv(self.ff_conv2, F.relu(self._conv(self.ff_conv1, x, keep)), keep)
-        x = self.ff_norm(self.ff_dropout(ff) + x) * keep
+        x = kept(self.attn_norm(self.attn_dropout(attn) + x))
+        ff = self._conv(self.ff_conv2, F.relu(self._conv(self.ff_conv1, x, keep, dtype)), keep, dtype)
+        x = kept(self.ff_norm(self.ff_dropout(ff) + x))
 
         pooled = x.sum(dim=1) / lengths[:, None].to(x.dtype)
         mu = pooled[:, : self.embedding_dim]
         if self.linear_skip is not None:
-            mu = mu + self.linear_skip((anim * keep).sum(dim=1) / lengths[:, None].to(anim.dtype))
+            mu = mu + self.linear_skip(kept(anim).sum(dim=1) / lengths[:, None].to(anim.dtype))
         return mu, pooled[:, self.embedding_dim:]

@@ -110,3 +110,30 @@ def test_conv_time_is_conv1d_on_the_masked_input_with_its_gradients(kernel, fram
         assert torch.allclose(a, c, atol=1e-12)
     assert torch.allclose(conv_time(x, w, None), F.conv1d(x.transpose(1, 2), w, padding=kernel // 2).transpose(1, 2),
                           atol=1e-12)
+
+
+@pytest.mark.parametrize("autocast", [False, True])
+def test_unpadded_batch_skips_the_mask_with_the_same_bits(monkeypatch, autocast):
+    # Without padding the encoder leaves out its keep products (all ones); under bf16 autocast the convolutions'
+    # taps must still be summed in fp32, as the products with the fp32 mask did. Forward and gradients, in
+    # training mode (dropout drawn from the same seed), against the masked path forced on.
+    torch.manual_seed(2)
+    enc = StyleEncoder(12, 16, 4, heads=2, conv_dropout=0.2, attn_dropout=0.1, linear_skip=True).train()
+    torch.nn.init.normal_(enc.linear_skip.weight)
+    x = torch.randn(3, 20, 12)
+
+    def run() -> list[torch.Tensor]:
+        xx = x.clone().requires_grad_(True)
+        torch.manual_seed(7)
+        with torch.autocast("cpu", torch.bfloat16, enabled=autocast):
+            mu, logvar = enc(xx)
+        (mu.sum() + logvar.square().sum()).backward()
+        out = [mu.detach(), logvar.detach(), xx.grad] + [p.grad.clone() for p in enc.parameters()]
+        enc.zero_grad()
+        return out
+
+    fast = run()
+    monkeypatch.setattr(torch.compiler, "is_exporting", lambda: True)  # the export path always keeps the mask
+    masked = run()
+    assert fast[0].dtype == masked[0].dtype == torch.float32
+    assert all(torch.equal(a, b) for a, b in zip(fast, masked))
