@@ -243,9 +243,9 @@ class FusedDecoder:
         for start in range(0, frames, self.chunk):
             stop = min(frames, start + self.chunk)
             speech = encode_speech_range(model, audio, start, stop)
-            cond = torch.cat([speech, style[:, start:stop].to(f32)], -1)
-            pre_cond = self.cond(cond.reshape(-1, cond.shape[-1])).reshape(batch, stop - start, H4)
-            pre_cond = pre_cond.transpose(0, 1).contiguous()  # (chunk, B, 4H)
+            # frame-major before the product: the (B x chunk, 4H) result needs no transposing copy
+            cond = torch.cat([speech, style[:, start:stop].to(f32)], -1).transpose(0, 1)
+            pre_cond = self.cond(cond.reshape(-1, cond.shape[-1])).reshape(stop - start, batch, H4)  # (chunk, B, 4H)
             if self.skip:  # frame i's input sees the skip of frame i - 1's output
                 prev = style[:, torch.clamp(torch.arange(start, stop) - 1, min=0)].to(f32).transpose(0, 1)
                 add = prev @ self.skip_fold.T
@@ -280,8 +280,8 @@ class FusedDecoder:
             torch.set_num_threads(threads)
             lo = max(start, 1)
             if stop > lo:
-                flat = tops[lo - start: stop - start].transpose(0, 1).reshape(-1, H)
-                poses[:, lo:stop] = self.out(flat).reshape(batch, stop - lo, Y)
+                flat = tops[lo - start: stop - start].reshape(-1, H)  # frame-major, as the loop wrote it
+                poses[:, lo:stop] = self.out(flat).reshape(stop - lo, batch, Y).transpose(0, 1)
                 if self.skip:
                     poses[:, lo:stop] += style[:, lo:stop].to(f32) @ self.skip_out.T
         if frames > 1:
