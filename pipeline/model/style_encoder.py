@@ -47,8 +47,7 @@ def conv_time(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
     taps = taps.reshape(batch, frames, k, out_ch)
     dtype = dtype or taps.dtype
     # the other taps are added into `out` in its dtype (an exact widening), not copied to it first
-    out = taps[:, :, pad].to(dtype) if bias is None else taps[:, :, pad].to(dtype) + bias.to(dtype)
-    out = out.clone() if bias is None and out.dtype == taps.dtype else out
+    out = taps[:, :, pad].to(dtype, copy=True) if bias is None else taps[:, :, pad].to(dtype) + bias.to(dtype)
     for j in range(k):  # output frame t adds tap j of input frame t + j - pad (none beyond the ends)
         s = j - pad
         if 0 < s < frames:
