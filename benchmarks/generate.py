@@ -5,8 +5,12 @@ audio and BVH feature extraction timed apart), for the training-code loop (`Zero
 fused inference loop in fp32, and with bf16 / int8 weights in the per-frame matmuls, each with the
 frame loop on all threads or on one (`_loop1thread`: the process still has 2; chunk-wide work uses both).
 Batched: 64 clips generated in one batch, with the frame loop on one thread or split into `--threads` streams
-(`FusedDecoder(streams=...)`: each thread unrolls its share of the clips). The bf16 and int8 runs encode the
-style examples as `Generator` does at those precisions: in bf16 where the CPU has bf16 dot products
+(`FusedDecoder(streams=...)`: each thread unrolls its share of the clips). Each clip is the batch-1 workload
+(600 frames of speech, its own 600-frame style example, encoded as part of the timing), so that
+`frames_per_s_b64` and `ms_per_frame_b1` measure the same work per clip (`style_encoding_s_b64`: the 64
+examples' share); `frames_per_s_b64_clip120` is the fastest configuration again with 120-frame clips (the
+example's encoding then costs five times more per frame). The bf16 and int8 runs encode the style examples as
+`Generator` does at those precisions: in bf16 where the CPU has bf16 dot products
 (`style_encoder_bf16_when_reduced`), else in fp32. Prints key=value lines;
 `max_abs_err_vs_fp32` is the largest absolute difference of the raw pose output (y, 600 frames) between the
 fastest reduced-precision loop and fp32, `rel_err_vs_fp32` the same divided by the fp32 output's standard deviation.
@@ -53,7 +57,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--batch", type=int, default=64)
-    ap.add_argument("--batch-frames", type=int, default=120, help="frames per clip in the batched run (a rate)")
+    ap.add_argument("--batch-frames", type=int, default=600, help="frames per clip in the batched run")
+    ap.add_argument("--short-frames", type=int, default=120, help="frames per clip of the short-clip batched figure")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-unroll", action="store_true", help="skip the slow training-code loop")
@@ -153,7 +158,7 @@ def main() -> None:
     print(f"fp32_output_std={ref.std().item():.3g}")
 
     n, batch = args.batch_frames, args.batch
-    rates = {}
+    rates, tags = {}, {}
     configs = [("int8", None, 1), ("int8", 1, 1), ("bf16", 1, 1), ("fp32", 1, 1)]
     if args.threads > 1:
         configs += [(p, 1, args.threads) for p in ("int8", "bf16", "fp32")]
@@ -161,11 +166,18 @@ def main() -> None:
         run_fused(precision, batch=batch, n=8, loop_threads=lt, streams=streams)
         t_b, _ = _timed(lambda: run_fused(precision, batch=batch, n=n, loop_threads=lt, streams=streams), 1)
         tag = precision + ("_loop1thread" if lt else "") + (f"_streams{streams}" if streams > 1 else "")
-        rates[tag] = batch * n / t_b
+        rates[tag], tags[tag] = batch * n / t_b, (precision, lt, streams)
         print(f"frames_per_s_b{batch}_{tag}={rates[tag]:.0f}")
     best = max(rates, key=rates.get)
     print(f"config_b64={best}")
     print(f"frames_per_s_b64={rates[best]:.0f}")
+    precision, lt, streams = tags[best]
+    with torch.inference_mode(), style_autocast(model, precision):
+        t_style, _ = _timed(lambda: model.encode_style(style_x.expand(batch, -1, -1)), args.repeats)
+    print(f"style_encoding_s_b64={t_style:.3f}")  # part of every batched figure: 64 examples of --frames frames
+    t_short, _ = _timed(lambda: run_fused(precision, batch=batch, n=args.short_frames, loop_threads=lt,
+                                          streams=streams), args.repeats)
+    print(f"frames_per_s_b64_clip{args.short_frames}={batch * args.short_frames / t_short:.0f}")
     print(f"loadavg_1min_end={os.getloadavg()[0]:.2f}")
     onnxruntime_figure(model, audio_x, style_x, pose0, args.repeats, args.threads)
 
