@@ -174,6 +174,7 @@ stages:
       - pipeline/model/character.py
       - pipeline/model/folded.py
       - pipeline/model/generator.py
+      - pipeline/model/onednn.py
       - pipeline/model/gesture_latent.py
       - pipeline/model/losses.py
       - pipeline/model/speech_encoder.py
@@ -245,6 +246,7 @@ stages:
         - pipeline/model/character.py
         - pipeline/model/folded.py
         - pipeline/model/generator.py
+        - pipeline/model/onednn.py
         - pipeline/model/gesture_latent.py
         - pipeline/model/speech_encoder.py
         - pipeline/model/style_encoder.py
@@ -302,6 +304,7 @@ stages:
         - pipeline/model/character.py
         - pipeline/model/folded.py
         - pipeline/model/generator.py
+        - pipeline/model/onednn.py
         - pipeline/model/gesture_latent.py
         - pipeline/model/speech_encoder.py
         - pipeline/model/style_encoder.py
@@ -370,6 +373,7 @@ stages:
       - pipeline/model/character.py
       - pipeline/model/folded.py
       - pipeline/model/generator.py
+      - pipeline/model/onednn.py
       - pipeline/model/gesture_latent.py
       - pipeline/model/speech_encoder.py
       - pipeline/model/style_encoder.py

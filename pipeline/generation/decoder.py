@@ -32,6 +32,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from pipeline.model import onednn
 from pipeline.model.character import safe_std, yaw_of
 from pipeline.model.zeggs import ZeroEGGS
 from pipeline.motion.torch_rotations import quat_from_yaw
@@ -90,7 +91,7 @@ class _Linear:
         if self.precision == "int8":
             return torch.ops.quantized.linear_dynamic(x.contiguous(), self.packed, _REDUCE_RANGE)
         if self.precision == "fp32":
-            return torch.addmm(self.bias, x, self.weight.T)
+            return onednn.product(x, self.weight, self.bias)
         return F.linear(x.to(torch.bfloat16), self.weight).float() + self.bias
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from pipeline.model import onednn
 from pipeline.model.character import rotate_yaw_xz, safe_std, yaw_of
 from pipeline.model.generator import StepWeight
 from pipeline.motion.torch_rotations import quat_from_yaw
@@ -56,7 +57,7 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
         w_cond = torch.cat([dec.inp.weight[:, P:], w_ih0[:, H + P:]])             # (4H, D_c)
         b_cond = torch.cat([dec.inp.bias, gru.bias_ih_l0])
         scale = out_std / in_std[:Y]
-        w_fold = w_pose[:, :Y] @ (scale[:, None] * w_o)                          # (4H, H)
+        w_fold = onednn.linear(w_pose[:, :Y], (scale[:, None] * w_o).t())          # (4H, H)
         w_gaze = w_pose[:, Y:] / in_std[Y:]                                       # (4H, 3)
         b_fold = w_pose[:, :Y] @ ((b_o * out_std + out_mean - in_mean[:Y]) / in_std[:Y]) - w_gaze @ in_mean[Y:]
         w_root = out_std[root_idx, None] * w_o[root_idx]                          # (4, H) raw velocities
@@ -68,7 +69,7 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
         b_top = torch.cat([torch.zeros_like(b_fold), b_hh_top, b_root])
 
     # Everything that does not depend on the previous output, for all frames at once.
-    pre_cond = F.linear(torch.cat([speech, style], dim=-1), w_cond, b_cond).to(f32)  # (B, T, 4H)
+    pre_cond = onednn.linear(torch.cat([speech, style], dim=-1), w_cond, b_cond).to(f32)  # (B, T, 4H)
     skip = dec.style_skip.weight.to(f32) if dec.style_skip is not None else None
     with torch.autocast(device.type, enabled=False):
         const = b_fold.expand(batch, frames - 2, -1) if frames > 2 else None
@@ -130,7 +131,7 @@ def folded_unroll(model, speech: torch.Tensor, style: torch.Tensor, first_pose: 
 
     if tops:
         hs = torch.stack(tops, 1)                                                # (B, T - 1, H)
-        out = F.linear(hs, dec.out.weight, dec.out.bias).to(f32)
+        out = onednn.linear(hs, dec.out.weight, dec.out.bias).to(f32)
         if skip is not None:
             out = out + style[:, 1:].to(f32) @ skip.T
         poses = torch.cat([first_pose[:, None], out * out_std + out_mean], dim=1)

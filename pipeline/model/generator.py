@@ -17,6 +17,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pipeline.model import onednn
+
 
 class HiddenStateInitializer(nn.Module):
     """[normalised first pose, style] -> three Linear layers (ELU between) -> one state per GRU layer."""
@@ -53,6 +55,9 @@ class _Tap(torch.autograd.Function):
     def backward(ctx, _: torch.Tensor):  # type: ignore[override]
         xs, gs = zip(*ctx.store)
         ctx.store.clear()
+        if onednn.usable(xs[0], gs[0]) and ctx.dtype == torch.float32:
+            # (N, sum M) @ (sum M, K) as oneDNN's A B^T: both operands gathered transposed in their cats
+            return onednn.product(torch.cat([g.t() for g in gs], 1), torch.cat([x.t() for x in xs], 1)), None
         grad = torch.cat(gs).t().to(ctx.dtype) @ torch.cat(xs).to(ctx.dtype)
         return grad, None
 
@@ -61,9 +66,12 @@ class _DeferredLinear(torch.autograd.Function):
     """x W^T whose weight gradient is left to the weight's _Tap (only the input gradient is computed here)."""
 
     @staticmethod
-    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, token: torch.Tensor, store: list) -> torch.Tensor:  # type: ignore[override]
+    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, token: torch.Tensor, store: list,  # type: ignore[override]
+                weight_t: torch.Tensor | None) -> torch.Tensor:
         ctx.save_for_backward(x, weight)
-        ctx.store = store
+        ctx.store, ctx.weight_t = store, weight_t
+        if weight_t is not None:
+            return onednn.product(x, weight)
         return x.to(weight.dtype) @ weight.t()
 
     @staticmethod
@@ -71,7 +79,8 @@ class _DeferredLinear(torch.autograd.Function):
         x, weight = ctx.saved_tensors
         g = g.to(weight.dtype)
         ctx.store.append((x, g))
-        return (g @ weight).to(x.dtype), None, torch.zeros((), dtype=weight.dtype, device=weight.device), None
+        dx = (g @ weight).to(x.dtype) if ctx.weight_t is None else onednn.product(g, ctx.weight_t)
+        return dx, None, torch.zeros((), dtype=weight.dtype, device=weight.device), None, None
 
 
 class StepWeight:
@@ -80,6 +89,9 @@ class StepWeight:
     def __init__(self, weight: torch.Tensor) -> None:
         self.weight = weight
         self.deferred = torch.is_grad_enabled() and weight.requires_grad
+        # fp32 on the CPU: the products through oneDNN, the input gradient's with W^T laid out once per sequence
+        self.onednn = onednn.usable(weight)
+        self.weight_t = weight.detach().t().contiguous() if self.deferred and self.onednn else None
         if self.deferred:
             self.store: list = []
             self.token = _Tap.apply(weight, self.store)
@@ -87,7 +99,10 @@ class StepWeight:
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """x W^T."""
         if self.deferred:
-            return _DeferredLinear.apply(x, self.weight, self.token, self.store)
+            return _DeferredLinear.apply(x, self.weight, self.token, self.store,
+                                         self.weight_t if x.dtype == torch.float32 else None)
+        if self.onednn and x.dtype == torch.float32:
+            return onednn.product(x, self.weight)
         return F.linear(x.to(self.weight.dtype), self.weight)
 
 
@@ -154,8 +169,8 @@ class RecurrentDecoder(nn.Module):
         n = self.layers
         skip = None if self.style_skip is None else \
             self.style_skip(cond[..., cond.shape[-1] - self.style_dim:]).float().unbind(1)
-        return Prepared(inp_cond=F.linear(cond, self.inp.weight[:, p:], self.inp.bias).float().unbind(1),
-                        gru_cond=F.linear(cond, w_ih0[:, h + p:], self.gru.bias_ih_l0).float().unbind(1),
+        return Prepared(inp_cond=onednn.linear(cond, self.inp.weight[:, p:], self.inp.bias).float().unbind(1),
+                        gru_cond=onednn.linear(cond, w_ih0[:, h + p:], self.gru.bias_ih_l0).float().unbind(1),
                         w_inp_pose=w[0], w_ih0_hp=w[1], w_out=w[2], w_hh=w[3:3 + n], w_ih=[None, *w[3 + n:]],
                         skip=skip)
 

@@ -14,6 +14,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pipeline.model import onednn
+
 
 def positional_encoding(length: int, dim: int, device: torch.device | None = None,
                         dtype: torch.dtype = torch.float32, timescale: float = 10000.0) -> torch.Tensor:
@@ -40,7 +42,11 @@ def conv_time(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
     out_ch, in_ch, k = weight.shape
     pad = k // 2
     batch, frames, _ = x.shape
-    taps = x.reshape(batch * frames, in_ch) @ weight.permute(1, 2, 0).reshape(in_ch, k * out_ch).to(x.dtype)
+    rows = x.reshape(batch * frames, in_ch)
+    if onednn.applies(rows, weight):  # the same (C, K O) product as below, as oneDNN's x W^T
+        taps = onednn.linear(rows, weight.permute(2, 0, 1).reshape(k * out_ch, in_ch))
+    else:
+        taps = rows @ weight.permute(1, 2, 0).reshape(in_ch, k * out_ch).to(x.dtype)
     taps = taps.reshape(batch, frames, k * out_ch)
     if keep is not None:
         taps = taps * keep

@@ -9,6 +9,7 @@ import torch
 import pytest
 import torch.nn.functional as F
 
+from pipeline.model import onednn
 from pipeline.model.style_encoder import StyleEncoder, conv_time, positional_encoding, sample_embedding
 
 
@@ -132,8 +133,11 @@ def test_unpadded_batch_skips_the_mask_with_the_same_bits(monkeypatch, autocast)
         enc.zero_grad()
         return out
 
+    # the export path always keeps the mask; its products stay on the kernels of the run before (an export
+    # itself takes torch's own, pipeline.model.onednn)
+    monkeypatch.setattr(onednn, "_tracing", lambda: False)
     fast = run()
-    monkeypatch.setattr(torch.compiler, "is_exporting", lambda: True)  # the export path always keeps the mask
+    monkeypatch.setattr(torch.compiler, "is_exporting", lambda: True)
     masked = run()
     assert fast[0].dtype == masked[0].dtype == torch.float32
     assert all(torch.equal(a, b) for a, b in zip(fast, masked))

@@ -164,7 +164,7 @@ def test_deferred_weight_gradients_equal_plain_autograd(monkeypatch):
     deferred = grads()
 
     def plain(self, weight):
-        self.weight, self.deferred = weight, False
+        self.weight, self.deferred, self.onednn = weight, False, False
 
     monkeypatch.setattr(gen.StepWeight, "__init__", plain)
     reference = grads()
