@@ -42,11 +42,9 @@ def conv_time(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
     out_ch, in_ch, k = weight.shape
     pad = k // 2
     batch, frames, _ = x.shape
-    rows = x.reshape(batch * frames, in_ch)
-    if onednn.applies(rows, weight):  # the same (C, K O) product as below, as oneDNN's x W^T
-        taps = onednn.linear(rows, weight.permute(2, 0, 1).reshape(k * out_ch, in_ch))
-    else:
-        taps = rows @ weight.permute(1, 2, 0).reshape(in_ch, k * out_ch).to(x.dtype)
+    # (K O, C): tap j's O output channels, then tap j + 1's (through oneDNN where that applies, else F.linear)
+    w_taps = weight.permute(2, 0, 1).reshape(k * out_ch, in_ch).to(x.dtype)
+    taps = onednn.linear(x.reshape(batch * frames, in_ch), w_taps)
     taps = taps.reshape(batch, frames, k * out_ch)
     if keep is not None:
         taps = taps * keep
