@@ -63,6 +63,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-unroll", action="store_true", help="skip the slow training-code loop")
     args = ap.parse_args()
+    if max(args.batch_frames, args.short_frames) > args.frames:  # the batched clips are cut from the speech
+        ap.error(f"--batch-frames and --short-frames must be at most --frames ({args.frames})")
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # as the generation CLI does
     torch.manual_seed(0)
