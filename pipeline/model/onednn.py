@@ -27,9 +27,21 @@ def usable(*tensors: torch.Tensor) -> bool:
         and not _tracing()
 
 
+# At one or two rows and a small weight, MKL's product is the faster one: oneDNN's inner product took 56 us against
+# MKL's 40 for (2 x 192) @ (192 x 1348), the tiny decoder's per-frame product at batch 2, and 34 against 22 at one
+# row; from four rows, or from weights of several million entries (the paper model's 1024 x 7172: 1.4 ms against
+# 1.8 at one row), oneDNN is (README, "Benchmarks", twenty-third session).
+_FEW_ROWS = 2
+_SMALL_WEIGHT = 1 << 20
+
+
+def _mkl_is_faster(x: torch.Tensor, w: torch.Tensor) -> bool:
+    return x.shape[0] <= _FEW_ROWS and w.numel() <= _SMALL_WEIGHT
+
+
 def product(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor | None = None) -> torch.Tensor:
-    """x (M, K) w (N, K)^T + b (N,) in fp32, through oneDNN where `usable`, without autograd."""
-    if usable(x, w):
+    """x (M, K) w (N, K)^T + b (N,) in fp32, through oneDNN where `usable` (and faster), without autograd."""
+    if usable(x, w) and not _mkl_is_faster(x, w):
         return torch.ops.mkldnn._linear_pointwise(x.contiguous(), w.contiguous(), b, "none", [], "")
     return F.linear(x, w, b)
 

@@ -40,6 +40,31 @@ def test_linear_and_its_gradients_equal_f_linear(bias):
         torch.testing.assert_close(g, r, rtol=1e-5, atol=1e-4)
 
 
+@needs_onednn
+def test_one_or_two_rows_of_a_small_weight_take_mkl_and_more_rows_onednn():
+    gen = torch.Generator().manual_seed(2)
+    small, b = torch.randn(1348, 192, generator=gen), torch.randn(1348, generator=gen)
+    large = torch.randn(1200, 1024, generator=gen)  # over a million entries: oneDNN at any row count
+
+    def calls(x, w, bias=None):
+        with torch.profiler.profile() as prof:
+            got = onednn.product(x, w, bias)
+        return got, sum(e.count for e in prof.key_averages() if e.key == "mkldnn::_linear_pointwise")
+
+    for rows in (1, 2):
+        x = torch.randn(rows, 192, generator=gen)
+        got, n = calls(x, small, b)
+        assert n == 0 and torch.equal(got, F.linear(x, small, b))  # MKL's own product, bit for bit
+        x = torch.randn(rows, 1024, generator=gen)
+        got, n = calls(x, large)
+        assert n == 1
+        torch.testing.assert_close(got, F.linear(x, large), rtol=1e-5, atol=1e-4)
+    x = torch.randn(3, 192, generator=gen)
+    got, n = calls(x, small, b)
+    assert n == 1
+    torch.testing.assert_close(got, F.linear(x, small, b), rtol=1e-5, atol=1e-5)
+
+
 def test_other_dtypes_and_autocast_are_f_linear_itself():
     x, w = torch.randn(5, 7, dtype=torch.float64), torch.randn(3, 7, dtype=torch.float64)
     assert torch.equal(onednn.linear(x, w), F.linear(x, w))
