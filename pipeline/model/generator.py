@@ -91,6 +91,9 @@ class StepWeight:
         self.deferred = torch.is_grad_enabled() and weight.requires_grad
         # fp32 on the CPU: the products through oneDNN, the input gradient's with W^T laid out once per sequence
         self.onednn = onednn.usable(weight)
+        # and W itself laid out once: a sliced weight (the first GRU layer's hidden-input columns) would otherwise
+        # be copied by every frame's product (its gradient still comes from `weight`, through the _Tap)
+        self.weight_c = weight.detach().contiguous() if self.onednn else weight
         self.weight_t = weight.detach().t().contiguous() if self.deferred and self.onednn else None
         if self.deferred:
             self.store: list = []
@@ -99,10 +102,10 @@ class StepWeight:
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """x W^T."""
         if self.deferred:
-            return _DeferredLinear.apply(x, self.weight, self.token, self.store,
+            return _DeferredLinear.apply(x, self.weight_c, self.token, self.store,
                                          self.weight_t if x.dtype == torch.float32 else None)
         if self.onednn and x.dtype == torch.float32:
-            return onednn.product(x, self.weight)
+            return onednn.product(x, self.weight_c)
         return F.linear(x.to(self.weight.dtype), self.weight)
 
 
