@@ -13,8 +13,9 @@ group override composes conf/ afresh, as `python -m pipeline.commands.params` wo
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 from hydra import compose as hydra_compose
 from hydra import initialize_config_dir
@@ -151,7 +152,75 @@ def full_config(argv: Sequence[str] = (), params_file: str | Path | None = None)
             log.warning("%s is not the default composition of conf/; %s composes conf/ afresh with the command "
                         "line only", path, picks[0].input_line)
     else:
-        cfg = apply_overrides(read_params(path), argv)
+        base = read_params(path)
+        cfg = follow_interpolations(apply_overrides(base, argv), base, argv)
+    return cfg
+
+
+_REFERENCE = re.compile(r"\$\{([^}]+)\}")
+
+
+def _leaves(node: Any, path: tuple = ()) -> Iterator[tuple[tuple, Any]]:
+    """(path, value) of every leaf of a plain container (dict keys and list indices)."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _leaves(value, (*path, key))
+    elif isinstance(node, list):
+        for index, value in enumerate(node):
+            yield from _leaves(value, (*path, index))
+    else:
+        yield path, node
+
+
+def _overlaps(a: str, b: str) -> bool:
+    """Whether dotted keys `a` and `b` name the same node or one holds the other."""
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+def _at(node: Any, path: tuple) -> Any:
+    """The value at `path` (keys and list indices) of a config, or KeyError where there is none."""
+    for key in path:
+        try:
+            node = node[key]
+        except (KeyError, IndexError, TypeError, OmegaConfBaseException):
+            return KeyError
+    return node
+
+
+def follow_interpolations(cfg: DictConfig, base: DictConfig, argv: Sequence[str]) -> DictConfig:
+    """`cfg` (params.yaml `base` with the overrides of `argv`) with the keys that conf/ derives from an overridden
+    key moved with it, as a composition would move them.
+
+    params.yaml holds resolved values, so `train.out_dir: ${paths.models}` is there as `models`: without this, a
+    stage run by hand with `paths.models=/tmp/x` would still write into models/. A derived key that `argv` sets
+    itself is left to it; one that params.yaml sets to another value than its interpolation gives there (an edit
+    by hand) is kept, with a warning.
+    """
+    keys = [o.key_or_group for o in parse(argv)]
+    if not keys:
+        return cfg
+    moved = False
+    for path, value in _leaves(OmegaConf.to_container(compose(), resolve=False)):
+        if not isinstance(value, str) or "${" not in value:
+            continue
+        dotted = ".".join(map(str, path))
+        sources = [k for k in keys if any(_overlaps(ref.strip(), k) for ref in _REFERENCE.findall(value))]
+        held = _at(base, path)
+        if not sources or any(_overlaps(dotted, k) for k in keys) or held is KeyError:
+            continue
+        probe = base.copy()
+        _at(probe, path[:-1])[path[-1]] = value
+        if _at(probe, path) != held:
+            log.warning("%s stays %r (params.yaml's value, not %s) although %s is overridden", dotted, held, value,
+                        sources[0])
+            continue
+        _at(cfg, path[:-1])[path[-1]] = value
+        moved = True
+    if moved:
+        try:  # `~paths.models` leaves `train.out_dir` nothing to follow
+            cfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+        except OmegaConfBaseException as err:
+            raise UserError(f"bad override: {reason(err)}") from None
     return cfg
 
 

@@ -212,6 +212,14 @@ def test_cli_errors_are_one_line(tmp_path):
     assert res.returncode == 2 and "variant" in res.stderr
 
 
+def test_a_hand_run_with_another_models_folder_writes_there_only(features, tmp_path):
+    """`paths.models=` on the command line moves `train.out_dir` (params.yaml holds it resolved, as `models`)."""
+    (tmp_path / "params.yaml").write_text(OmegaConf.to_yaml(_cfg(features, "train.iters=1"), resolve=True))
+    res = _run(tmp_path, "variant=all", "paths.models=elsewhere")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "elsewhere" / "all" / "checkpoint.pt").is_file() and not (tmp_path / "models").exists()
+
+
 @pytest.mark.slow
 def test_ci_default_learns_on_the_synthetic_corpus(tmp_path):
     """The default (ci) training on the features stage's synthetic output: held-out loss below a mean pose."""

@@ -8,7 +8,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from pipeline.config import PARAMS, ROOT, compose, stage_config
+from pipeline.config import PARAMS, ROOT, compose, full_config, stage_config
 from pipeline.errors import UserError
 
 
@@ -82,3 +82,27 @@ def test_dvc_exp_run_composes_conf_with_overrides(tmp_path) -> None:
                          capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
     assert "source=zeggs model=1024" in out.stdout
+
+
+def test_a_plain_override_moves_the_keys_conf_derives_from_it(tmp_path, caplog) -> None:
+    """params.yaml holds resolved values: `train.out_dir: ${paths.models}` is `models` there, and must follow."""
+    cfg = full_config(["paths.models=/tmp/m", "paths.processed=/tmp/p", "data.unseen_style=Happy"])
+    assert cfg.train.out_dir == "/tmp/m" and cfg.train.features_dir == "/tmp/p/features"
+    assert cfg.train.variants.no_oration == ["Happy"] and cfg.generate.stage.sets.unseen.only_style == "Happy"
+    moved = full_config(["paths.synthetic=/tmp/s"])
+    assert moved.data.raw_dir == "/tmp/s" and moved.data.info_csv == "/tmp/s/info.csv"
+    # what the composition of conf/ with the same overrides gives
+    assert OmegaConf.to_container(full_config(["paths.models=/tmp/m"])) == OmegaConf.to_container(
+        compose(["paths.models=/tmp/m"]), resolve=True)
+    # a key given on the command line itself wins; untouched keys stay as params.yaml has them
+    both = full_config(["paths.models=/tmp/m", "train.out_dir=/tmp/own"])
+    assert both.train.out_dir == "/tmp/own" and both.train.features_dir == "data/processed/features"
+    # a value set by hand in params.yaml (not its interpolation's) is kept, and the log says so
+    edited = yaml.safe_load(PARAMS.read_text())
+    edited["train"]["out_dir"] = "mine"
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(edited))
+    with caplog.at_level("WARNING", logger="pipeline.config"):
+        kept = full_config(["paths.models=/tmp/m"], tmp_path / "params.yaml")
+    assert kept.train.out_dir == "mine" and "train.out_dir stays 'mine'" in caplog.text
+    with pytest.raises(UserError, match="bad override"):
+        full_config(["~paths.models"])
