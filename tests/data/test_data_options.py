@@ -54,6 +54,24 @@ def test_every_table_key_exists() -> None:
     ("synth.take_seconds=[abc,3]", "synth.take_seconds[0] must be a finite number >= 0.001, got 'abc'"),
     ("synth.take_seconds=[9,3]", "synth.take_seconds must be a range [low, high] with low <= high, got [9, 3]"),
     ("synth.take_seconds=[5]", "synth.take_seconds must be a range [low, high] with low <= high, got [5]"),
+    # the synthetic voice's and motion's own knobs (each was a traceback in a worker, or a phrase that never ends)
+    ("synth.speech.syllable_s=[0.3,-1]", "synth.speech.syllable_s[1] must be a finite number >= 0.001, got -1"),
+    ("synth.speech.stress_prob=abc", "synth.speech.stress_prob must be a finite number in 0..1, got 'abc'"),
+    ("synth.speech.words_per_phrase=[0,0]", "synth.speech.words_per_phrase[0] must be an integer >= 1, got 0"),
+    ("synth.speech.pause_s=[1,0.5]", "synth.speech.pause_s must be a range [low, high] with low <= high, got [1, 0.5]"),
+    ("synth.speech.consonant_band_hz=[2500,30000]", "synth.speech.consonant_band_hz must be [low, high] with "
+     "low < high < synth.sample_rate / 2 (24000), got [2500, 30000]"),
+    ("synth.speech.vowels=[[700,1000]]", "synth.speech.vowels[0] must list one formant per formant_bandwidth_hz "
+     "entry (3), got [700, 1000]"),
+    ("synth.speech.vowels=[[700,1000,0]]", "synth.speech.vowels[0][2] must be a finite number in 1..24000.0, got 0"),
+    ("synth.espeak.pitch=[25,120]", "synth.espeak.pitch[1] must be a finite number in 0..99, got 120"),
+    ("synth.room.reverb_prob=1.5", "synth.room.reverb_prob must be a finite number in 0..1, got 1.5"),
+    ("synth.motion.knee_reach=1.2", "synth.motion.knee_reach must be a finite number in 0.001..1, got 1.2"),
+    ("synth.jitter.lean=-1", "synth.jitter.lean must be a finite number >= 0, got -1"),
+    ("synth.styles.Angry.stroke_prob=2", "synth.styles.Angry.stroke_prob must be a finite number in 0..1, got 2"),
+    ("synth.styles.Happy.stroke_dir=[1,2]", "synth.styles.Happy.stroke_dir must be three numbers (a direction), "
+     "got [1, 2]"),
+    ("synth.styles.Sad.lean=x", "synth.styles.Sad.lean must be a finite number, got 'x'"),
 ])
 def test_a_bad_number_is_one_line_naming_the_key(override, line) -> None:
     with pytest.raises(UserError) as err:
@@ -79,6 +97,8 @@ def _run(module: str, *args: str) -> subprocess.CompletedProcess:
      "error: audio.sample_rate must be an integer in 1000..768000, got 'abc'"),
     ("pipeline.stages.synthesize", ["synth.take_seconds=[9,3]"],
      "error: synth.take_seconds must be a range [low, high] with low <= high, got [9, 3]"),
+    ("pipeline.stages.synthesize", ["synth.speech.words_per_phrase=[0,0]"],
+     "error: synth.speech.words_per_phrase[0] must be an integer >= 1, got 0"),
 ])
 def test_the_real_stage_refuses_before_reading_or_writing_anything(tmp_path, module, args, line) -> None:
     out = [f"paths.processed={tmp_path / 'processed'}", f"paths.synthetic={tmp_path / 'synthetic'}"]
