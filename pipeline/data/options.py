@@ -29,6 +29,8 @@ NUMBERS: dict[str, Spec] = {
     "features.stats_trim": (int, 0, None, False),
     "features.gaze_distance": (float, 1e-3, None, False),
     "features.speed_ratios[]": (float, 1e-3, None, False),
+    "data.replica.take_seconds[]": (float, 1e-3, None, False),   # data=zeggs: `python -m pipeline.data.replica`
+    "data.replica.session_offset_cm": (float, None, None, False),
     "synth.takes_per_style": (int, 1, None, False),
     "synth.heldout_per_style": (int, 0, None, False),
     "synth.take_seconds[]": (float, 1e-3, None, False),
@@ -113,7 +115,8 @@ NUMBERS: dict[str, Spec] = {
     "synth.motion.finger_joint_weights[]": (float, 0, None, False),
 }
 # [low, high] pairs that a value is drawn between
-RANGES = ("synth.take_seconds", "synth.acoustic_onset.window_s", "synth.speech.lead_in_s", "synth.speech.lead_out_s",
+RANGES = ("data.replica.take_seconds", "synth.take_seconds", "synth.acoustic_onset.window_s",
+          "synth.speech.lead_in_s", "synth.speech.lead_out_s",
           "synth.speech.syllable_s", "synth.speech.syllables_per_word", "synth.speech.words_per_phrase",
           "synth.speech.word_gap_s", "synth.speech.pause_s", "synth.speech.consonant_s",
           "synth.speech.consonant_band_hz", "synth.speech.f0_hz", "synth.speech.tract_scale", "synth.espeak.rate_wpm",

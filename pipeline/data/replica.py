@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from pipeline.cli import entry_point
 from pipeline.config import compose
+from pipeline.data.options import check_data_numbers
 from pipeline.data.synthetic import check_settings, style_table, synthesize_take, timecode
 from pipeline.data.zeggs_skeleton import standing_hips_height, zeggs_skeleton
 from pipeline.errors import UserError
@@ -157,8 +158,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("out", help="folder to write (e.g. data/raw/zeggs)")
     parser.add_argument("--unzipped", action="store_true", help="write clean/ instead of the split archive")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. data.replica.take_seconds=[3,4]")
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    # intermixed: `OUT --unzipped key=value` as well as `OUT key=value --unzipped`
+    args = parser.parse_intermixed_args(list(sys.argv[1:] if argv is None else argv))
     cfg = OmegaConf.to_container(compose(["data=zeggs", *args.overrides]), resolve=True)
+    check_data_numbers(cfg, ["seed", "data.fps", "data.replica", "synth"])  # type: ignore[arg-type]
     write_replica(args.out, cfg, zipped=not args.unzipped)  # type: ignore[arg-type]
 
 

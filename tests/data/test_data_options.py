@@ -31,9 +31,9 @@ def test_every_shipped_preset_passes(overrides) -> None:
 
 
 def test_every_table_key_exists() -> None:
-    values = _values()
+    default, zeggs = _values(), _values("data=zeggs")
     for key in NUMBERS:
-        node = lookup(values, key.removesuffix("[]"))
+        node = lookup(zeggs if key.startswith("data.replica.") else default, key.removesuffix("[]"))
         assert node is not MISSING, key
         assert isinstance(node, list) == key.endswith("[]"), key
     assert all(f"{r}[]" in NUMBERS for r in RANGES)
@@ -54,6 +54,8 @@ def test_every_table_key_exists() -> None:
     ("synth.take_seconds=[abc,3]", "synth.take_seconds[0] must be a finite number >= 0.001, got 'abc'"),
     ("synth.take_seconds=[9,3]", "synth.take_seconds must be a range [low, high] with low <= high, got [9, 3]"),
     ("synth.take_seconds=[5]", "synth.take_seconds must be a range [low, high] with low <= high, got [5]"),
+    ("data.replica.take_seconds=[5,3]",
+     "data.replica.take_seconds must be a range [low, high] with low <= high, got [5, 3]"),
     # the synthetic voice's and motion's own knobs (each was a traceback in a worker, or a phrase that never ends)
     ("synth.speech.syllable_s=[0.3,-1]", "synth.speech.syllable_s[1] must be a finite number >= 0.001, got -1"),
     ("synth.speech.stress_prob=abc", "synth.speech.stress_prob must be a finite number in 0..1, got 'abc'"),
@@ -75,7 +77,8 @@ def test_every_table_key_exists() -> None:
 ])
 def test_a_bad_number_is_one_line_naming_the_key(override, line) -> None:
     with pytest.raises(UserError) as err:
-        check_data_numbers(_values(override), GROUPS)
+        check_data_numbers(_values(override, *(["data=zeggs"] if override.startswith("data.replica") else [])),
+                           GROUPS)
     assert str(err.value) == line
 
 
@@ -99,9 +102,14 @@ def _run(module: str, *args: str) -> subprocess.CompletedProcess:
      "error: synth.take_seconds must be a range [low, high] with low <= high, got [9, 3]"),
     ("pipeline.stages.synthesize", ["synth.speech.words_per_phrase=[0,0]"],
      "error: synth.speech.words_per_phrase[0] must be an integer >= 1, got 0"),
+    # the replica command (not a stage): the flag before an override, a bad replica length and a bad voice knob
+    ("pipeline.data.replica", ["{tmp}/replica", "--unzipped", "data.replica.take_seconds=[5,3]"],
+     "error: data.replica.take_seconds must be a range [low, high] with low <= high, got [5, 3]"),
+    ("pipeline.data.replica", ["{tmp}/replica", "synth.speech.stress_prob=abc"],
+     "error: synth.speech.stress_prob must be a finite number in 0..1, got 'abc'"),
 ])
 def test_the_real_stage_refuses_before_reading_or_writing_anything(tmp_path, module, args, line) -> None:
     out = [f"paths.processed={tmp_path / 'processed'}", f"paths.synthetic={tmp_path / 'synthetic'}"]
-    proc = _run(module, *args, *out)
+    proc = _run(module, *(a.format(tmp=tmp_path) for a in args), *out)
     assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [line], proc.stderr
     assert not any(tmp_path.iterdir())
