@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -45,6 +45,13 @@ def number_problem(key: str, value: Any, spec: Spec, written: str | None = None)
     elif lowest is not None:
         what += f" >= {lowest}"
     return f"{key} must be {what}{' or null' if nullable else ''}, got {value if written is None else written!r}"
+
+
+def raise_first(problems: Iterable[str | None]) -> None:
+    """Raise the first of `problems` (None where a value is fine) as a one-line UserError."""
+    for problem in problems:
+        if problem:
+            raise UserError(problem)
 
 
 def check_numbers(options: DictConfig | Mapping[str, Any], table: Mapping[str, Spec], prefix: str) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
-from pipeline.config_numbers import MISSING, SEED_MAX, Spec, lookup, number_problem
+from pipeline.config_numbers import MISSING, SEED_MAX, Spec, lookup, number_problem, raise_first
 from pipeline.errors import UserError
 
 NUMBERS: dict[str, Spec] = {
@@ -149,15 +149,11 @@ def check_synth_tables(synth: Mapping[str, Any]) -> None:
             if not isinstance(vowel, (list, tuple)) or (n is not None and len(vowel) != n):
                 raise UserError(f"synth.speech.vowels[{i}] must list one formant per formant_bandwidth_hz entry "
                                 f"({n if n is not None else '?'}), got {vowel!r}")
-            for j, f in enumerate(vowel):
-                problem = number_problem(f"synth.speech.vowels[{i}][{j}]", f, (float, 1, nyquist, False))
-                if problem:
-                    raise UserError(problem)
+            raise_first(number_problem(f"synth.speech.vowels[{i}][{j}]", f, (float, 1, nyquist, False))
+                        for j, f in enumerate(vowel))
     jitter = synth.get("jitter", {})
-    for key, value in (jitter.items() if isinstance(jitter, Mapping) else ()):
-        problem = number_problem(f"synth.jitter.{key}", value, (float, 0, None, False))
-        if problem:
-            raise UserError(problem)
+    raise_first(number_problem(f"synth.jitter.{key}", value, (float, 0, None, False))
+                for key, value in (jitter.items() if isinstance(jitter, Mapping) else ()))
     styles = synth.get("styles", {})
     for style, table in (styles.items() if isinstance(styles, Mapping) else ()):
         if not isinstance(table, Mapping):
@@ -167,12 +163,9 @@ def check_synth_tables(synth: Mapping[str, Any]) -> None:
             if key == "stroke_dir":
                 if not isinstance(value, (list, tuple)) or len(value) != 3:
                     raise UserError(f"{name} must be three numbers (a direction), got {value!r}")
-                problems = [number_problem(f"{name}[{i}]", v, ANY_NUMBER) for i, v in enumerate(value)]
+                raise_first(number_problem(f"{name}[{i}]", v, ANY_NUMBER) for i, v in enumerate(value))
             else:
-                problems = [number_problem(name, value, STYLE_NUMBERS.get(key, ANY_NUMBER))]
-            for problem in problems:
-                if problem:
-                    raise UserError(problem)
+                raise_first([number_problem(name, value, STYLE_NUMBERS.get(key, ANY_NUMBER))])
 
 
 def _under(key: str, selected: Sequence[str]) -> bool:
@@ -198,9 +191,7 @@ def check_data_numbers(values: Mapping[str, Any], selected: Sequence[str]) -> No
                 problems = [f"{name} must be a range [low, high] with low <= high, got {list(value)}"]
         else:
             problems = [number_problem(name, value, spec)]
-        for problem in problems:
-            if problem:
-                raise UserError(problem)
+        raise_first(problems)
     if _under("synth.speech", selected) and isinstance(values.get("synth"), Mapping):
         check_synth_tables(values["synth"])
     if _under("audio.fmax", selected) and "audio" in values:
